@@ -1,0 +1,5 @@
+"""Errors raised by :mod:`encode`."""
+
+
+class EncodeError(Exception):
+    """Base class of every error raised by the encode package."""

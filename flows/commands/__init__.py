@@ -1,0 +1,1 @@
+"""One module per ``rtiflow`` subcommand; each exposes ``register(subparsers)``."""
