@@ -1,5 +1,15 @@
 """The RTI encoder: PTM, LPTM, HSH, RBF, BILINEAR and YCC fits, relight bundles, reference renderer."""
 
-from encode.errors import EncodeError
+from encode.bundle import Bundle, BundleInfo, read_bundle, read_info, write_bundle
+from encode.errors import BundleError, EncodeError
 
-__all__ = ["EncodeError"]
+__all__ = [
+    "EncodeError",
+    # format side: bundle files, reference renderer, quality
+    "BundleError",
+    "Bundle",
+    "BundleInfo",
+    "read_bundle",
+    "read_info",
+    "write_bundle",
+]

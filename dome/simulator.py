@@ -1,0 +1,309 @@
+"""The firmware simulator: :class:`~dome.firmware.Firmware` served on a real pseudo-terminal.
+
+:class:`Simulator` opens a pty (``os.openpty``) and runs the firmware in a thread on its master
+side; the driver opens the slave side like any serial device. The device path it hands out is
+a stable symlink (like ``/dev/serial/by-id/...``), so a simulated cable pull — the pty closes
+and a new one appears after a while — looks to the host exactly like a real one: I/O errors,
+then the same path works again.
+
+Faults (``faults=``) are drawn per received line with a seeded generator:
+
+=============  ==================================================================================
+drop-reply     the command is executed, its reply is lost
+garbage        line noise: a junk line before the reply, instead of it, or glued to it
+slow-reply     the reply comes ``slow_s`` late (after the host's timeout)
+reset          the firmware reboots on receiving the line (command lost, LEDs off, banner later)
+unplug         the port disappears for ``unplug_s`` (the dome is power-cycled, banner on return)
+dead-led       one LED (seeded choice, or ``dead_leds=``) takes commands but gives no light
+=============  ==================================================================================
+
+Examples
+--------
+>>> from dome.driver import Dome
+>>> with Simulator(leds=16) as path:
+...     with Dome.open(path) as dome:
+...         dome.led_on(5, level=128)
+...         dome.status().lit
+{5: 128}
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import logging
+import os
+import random
+import select
+import shutil
+import tempfile
+import threading
+import time
+import tty
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from dome.firmware import Firmware
+
+__all__ = ["DOME_FAULTS", "DEFAULT_RATES", "Simulator"]
+
+log = logging.getLogger(__name__)
+
+#: Fault kinds the dome simulator injects.
+DOME_FAULTS = ("drop-reply", "garbage", "slow-reply", "reset", "unplug", "dead-led")
+#: Probability per received line of each fault, when enabled.
+DEFAULT_RATES = {"drop-reply": 0.06, "garbage": 0.06, "slow-reply": 0.05, "reset": 0.02,
+                 "unplug": 0.015}
+#: At most this many of a kind per simulator lifetime (so a session always ends).
+DEFAULT_LIMITS = {"reset": 3, "unplug": 2}
+
+
+class Simulator:
+    """A simulated dome on a pty, as a context manager returning the device path.
+
+    Parameters
+    ----------
+    leds : int
+        LED count.
+    faults : iterable of str
+        Fault kinds to inject (see the module docstring).
+    seed : int
+        Seed of the fault draws and of the dead LED.
+    rates, limits : dict, optional
+        Override :data:`DEFAULT_RATES` / :data:`DEFAULT_LIMITS` per kind.
+    dead_leds : iterable of int, optional
+        Dead LEDs (default: one seeded choice when ``"dead-led"`` is in ``faults``).
+    on_shutter : callable, optional
+        ``on_shutter(emitting, pulse_ms)`` on every shutter pulse (e.g.
+        :meth:`dome.camera.SimulatedCamera.trigger`).
+    boot_s, slow_s, unplug_s : float
+        Boot time before the banner, lateness of a slow reply, time a pulled cable stays out.
+    """
+
+    def __init__(self, *, leds: int = 48, faults: Iterable[str] = (), seed: int = 0,
+                 rates: dict[str, float] | None = None, limits: dict[str, int] | None = None,
+                 dead_leds: Iterable[int] | None = None,
+                 on_shutter: Callable[[dict[int, int], int], None] | None = None,
+                 boot_s: float = 0.2, slow_s: float = 0.8, unplug_s: float = 0.6,
+                 model: str = "RTIDOME-SIM", version: str = "1.0.0") -> None:
+        faults = tuple(faults)
+        unknown = sorted(set(faults) - set(DOME_FAULTS))
+        if unknown:
+            raise ValueError(f"faults must be among {DOME_FAULTS}, got {unknown}")
+        if not isinstance(leds, int) or not 1 <= leds <= 9999:
+            raise ValueError(f"leds must be an integer in 1..9999, got {leds!r}")
+        self._rng = random.Random(seed)
+        if dead_leds is None:
+            dead_leds = [self._rng.randint(1, leds)] if "dead-led" in faults else []
+        self.dead_leds = tuple(sorted(int(i) for i in dead_leds))
+        bad = [i for i in self.dead_leds if not 1 <= i <= leds]
+        if bad:
+            raise ValueError(f"dead_leds must be in 1..{leds}, got {bad}")
+        self.faults = faults
+        self.rates = {k: v for k, v in {**DEFAULT_RATES, **(rates or {})}.items() if k in faults}
+        self.limits = {**DEFAULT_LIMITS, **(limits or {})}
+        self.slow_s, self.unplug_s = float(slow_s), float(unplug_s)
+        self.firmware = Firmware(n_leds=leds, model=model, version=version,
+                                 dead_leds=self.dead_leds, on_shutter=on_shutter, boot_s=boot_s)
+        self.fault_log: list[dict] = []
+        self._forced: list[str] = []
+        self._actions: list[tuple[str, float]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._dir: Path | None = None
+        self._master = self._slave = -1
+        self._replug_at: float | None = None
+        self._outbox: list[tuple[float, int, bytes]] = []
+        self._seq = itertools.count()
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    @property
+    def path(self) -> str:
+        """Get the device path to open (a symlink to the current pty)."""
+        if self._dir is None:
+            raise RuntimeError("simulator not started")
+        return str(self._dir / "dome")
+
+    def start(self) -> str:
+        """Open the pty, boot the firmware in a thread and return the device path."""
+        if self._thread is not None:
+            raise RuntimeError("simulator already started")
+        self._dir = Path(tempfile.mkdtemp(prefix="rtiflow-dome-"))
+        self._plug(time.monotonic())
+        self._thread = threading.Thread(target=self._run, name="rtiflow-dome-sim", daemon=True)
+        self._thread.start()
+        return self.path
+
+    def stop(self) -> None:
+        """Stop the thread, close the pty and remove the device link."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        self._unplug_fds()
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> str:
+        return self.start()
+
+    def __exit__(self, *exc_info) -> None:
+        self.stop()
+
+    # -- manual fault triggers (tests) -----------------------------------------------------------
+    def inject(self, kind: str) -> None:
+        """Force fault ``kind`` (drop-reply, garbage, slow-reply, reset, unplug) on the next line."""
+        if kind not in DOME_FAULTS or kind == "dead-led":
+            raise ValueError(f"kind must be one of {DOME_FAULTS[:-1]}, got {kind!r}")
+        with self._lock:
+            self._forced.append(kind)
+
+    def unplug(self, seconds: float) -> None:
+        """Pull the cable now, for ``seconds``."""
+        with self._lock:
+            self._actions.append(("unplug", float(seconds)))
+
+    def counts(self) -> dict[str, int]:
+        """Return how many faults of each kind were injected so far."""
+        out: dict[str, int] = {}
+        for entry in list(self.fault_log):
+            out[entry["fault"]] = out.get(entry["fault"], 0) + 1
+        return out
+
+    # -- the pty ---------------------------------------------------------------------------------
+    def _plug(self, now: float) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line discipline: a plain byte pipe like a USB CDC port
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        link, tmp = self._dir / "dome", self._dir / "dome.new"
+        if tmp.is_symlink():
+            tmp.unlink()
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, link)
+        self._replug_at = None
+        self._outbox.clear()
+        banner = self.firmware.boot(now=now)
+        if banner:
+            self._send(now, banner)
+
+    def _unplug_fds(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+
+    def _pull(self, now: float, seconds: float) -> None:
+        self._unplug_fds()
+        if self._dir is not None:
+            (self._dir / "dome").unlink(missing_ok=True)
+        self._outbox.clear()
+        self.firmware.lit.clear()  # no power, no light
+        self._replug_at = now + seconds
+
+    def _send(self, when: float, data: bytes) -> None:
+        heapq.heappush(self._outbox, (when, next(self._seq), data))
+
+    # -- the loop --------------------------------------------------------------------------------
+    def _run(self) -> None:
+        pending = b""
+        fw = self.firmware
+        while not self._stop.is_set():
+            now = time.monotonic()
+            with self._lock:
+                actions, self._actions = self._actions, []
+            for action, seconds in actions:
+                if action == "unplug" and self._master >= 0:
+                    self._log("unplug", "manual")
+                    self._pull(now, seconds)
+            if self._master < 0:
+                if self._replug_at is not None and now >= self._replug_at:
+                    self._plug(now)
+                    pending = b""
+                else:
+                    time.sleep(0.01)
+                continue
+            try:
+                ready, _, _ = select.select([self._master], [], [], 0.005)
+                chunk = os.read(self._master, 4096) if ready else b""
+            except OSError:  # nobody has the slave open any more: nothing to read
+                chunk = b""
+                time.sleep(0.005)
+            pending += chunk
+            while b"\n" in pending and self._master >= 0:
+                line, _, pending = pending.partition(b"\n")
+                self._on_line(line + b"\n", time.monotonic())
+            if len(pending) > 4 * fw.codec.max_line:
+                pending = b""
+            now = time.monotonic()
+            banner = fw.poll(now=now)
+            if banner:
+                self._send(now, banner)
+            while self._outbox and self._outbox[0][0] <= now and self._master >= 0:
+                _, _, data = heapq.heappop(self._outbox)
+                try:
+                    os.write(self._master, data)
+                except OSError:
+                    pass
+
+    def _draw(self) -> str | None:
+        with self._lock:
+            if self._forced:
+                return self._forced.pop(0)
+        for kind, rate in self.rates.items():
+            if self._rng.random() < rate:
+                if self.counts().get(kind, 0) < self.limits.get(kind, 10**9):
+                    return kind
+        return None
+
+    def _log(self, kind: str, detail: str) -> None:
+        self.fault_log.append({"fault": kind, "detail": detail, "t": time.monotonic()})
+        log.info("simulated fault %s (%s)", kind, detail)
+
+    def _on_line(self, line: bytes, now: float) -> None:
+        fw = self.firmware
+        kind = self._draw() if fw.ready else None
+        text = line.decode("ascii", "replace").strip()
+        if kind == "unplug":
+            self._log(kind, text)
+            self._pull(now, self.unplug_s)
+            return
+        if kind == "reset":
+            self._log(kind, text)
+            self._outbox.clear()
+            fw.boot(now=now)
+            return
+        result = fw.handle(line, now=now)
+        if result is None:
+            return
+        reply, delay = result
+        if fw.take_reset_request():
+            self._send(now, reply)
+            self._outbox_after_reset(now)
+            return
+        if kind == "drop-reply":
+            self._log(kind, text)
+            return
+        if kind == "garbage":
+            self._log(kind, text)
+            noise = bytes(self._rng.choice(range(256)) for _ in range(self._rng.randint(3, 24)))
+            noise = noise.replace(b"\n", b"\xff")
+            variant = self._rng.randrange(3)
+            reply = (noise + b"\n" + reply, noise + b"\n", noise + reply)[variant]
+        if kind == "slow-reply":
+            self._log(kind, text)
+            delay += self.slow_s
+        self._send(now + delay, reply)
+
+    def _outbox_after_reset(self, now: float) -> None:
+        # flush the OK first, then reboot; the banner follows after boot_s
+        while self._outbox and self._master >= 0:
+            _, _, data = heapq.heappop(self._outbox)
+            try:
+                os.write(self._master, data)
+            except OSError:
+                pass
+        self.firmware.boot(now=now)

@@ -1,0 +1,175 @@
+"""Byte transports between the host and a dome.
+
+A :class:`Transport` moves bytes and cuts them into lines; it knows nothing of the protocol.
+The public methods log every frame at DEBUG and translate link failures into
+:class:`~dome.errors.DomeDisconnectedError`; subclasses implement ``_write`` and ``_read_some``.
+:class:`SerialTransport` wraps pyserial: a device path (``/dev/ttyACM0``, the simulator's pty),
+a pyserial URL (``loop://``, ``socket://host:port``) or an already-open serial object.
+
+Examples
+--------
+>>> t = SerialTransport("loop://", timeout=0.01)
+>>> t.write(b"1 PING\\n")
+>>> t.read_line(b"\\n", timeout=0.5)
+b'1 PING\\n'
+>>> t.read_line(b"\\n", timeout=0.01) is None
+True
+>>> t.close()
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+import time
+
+import serial
+
+from dome.errors import DomeDisconnectedError, DomePortError
+
+__all__ = ["SerialTransport", "Transport", "open_transport"]
+
+log = logging.getLogger(__name__)
+
+
+class Transport(abc.ABC):
+    """A byte link with line framing. Subclasses implement :meth:`_write` and :meth:`_read_some`."""
+
+    def __init__(self) -> None:
+        self._buffer = bytearray()
+
+    # DO NOT OVERRIDE: logging and line framing live here, once.
+    def write(self, data: bytes) -> None:
+        """Send ``data`` as is."""
+        log.debug("WRITE %r", data)
+        try:
+            self._write(bytes(data))
+        except (serial.SerialException, OSError) as exc:
+            raise DomeDisconnectedError(f"write to {self.name} failed: {exc}") from exc
+
+    def read_line(self, terminator: bytes, *, timeout: float, max_len: int = 256) -> bytes | None:
+        """Return the next line (terminator included), or ``None`` when ``timeout`` s pass first.
+
+        A run of ``max_len`` bytes without a terminator is returned as one (junk) line, so a noisy
+        link can never grow the buffer without bound.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            end = self._buffer.find(terminator)
+            if end >= 0 or len(self._buffer) >= max_len:
+                cut = end + len(terminator) if end >= 0 else max_len
+                line = bytes(self._buffer[:cut])
+                del self._buffer[:cut]
+                log.debug("READ %r", line)
+                return line
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                chunk = self._read_some(min(left, 0.05))
+            except (serial.SerialException, OSError) as exc:
+                raise DomeDisconnectedError(f"read from {self.name} failed: {exc}") from exc
+            if not chunk and self._nothing_coming():
+                return None
+            self._buffer.extend(chunk)
+
+    def reset_input(self) -> None:
+        """Drop everything received and not yet read."""
+        self._buffer.clear()
+        try:
+            self._reset_input()
+        except (serial.SerialException, OSError) as exc:
+            raise DomeDisconnectedError(f"flush of {self.name} failed: {exc}") from exc
+
+    @property
+    def name(self) -> str:
+        """Get a human-readable name of the link (the port)."""
+        return type(self).__name__
+
+    @abc.abstractmethod
+    def _write(self, data: bytes) -> None: ...
+
+    @abc.abstractmethod
+    def _read_some(self, timeout: float) -> bytes:
+        """Return whatever arrives within ``timeout`` s (possibly ``b""``)."""
+
+    def _reset_input(self) -> None:
+        """Drop the link's own input buffer (optional)."""
+
+    def _nothing_coming(self) -> bool:
+        """Return True when no more bytes can arrive (scripted links): a read then times out."""
+        return False
+
+    def close(self) -> None:
+        """Release the link; further calls fail."""
+
+
+class SerialTransport(Transport):
+    """A pyserial link.
+
+    Parameters
+    ----------
+    port : str or serial.SerialBase
+        A device path, a pyserial URL (``loop://``, ``socket://host:port``, ``spy://...``) or an
+        open serial object (which this transport then owns and closes).
+    baudrate : int
+        Line speed; ignored by ptys and URLs that have none.
+    timeout : float
+        Longest single blocking read, in seconds (reads are polled in slices of this length).
+    """
+
+    def __init__(self, port: str | serial.SerialBase, *, baudrate: int = 115200,
+                 timeout: float = 0.05) -> None:
+        super().__init__()
+        if timeout <= 0:
+            raise ValueError(f"timeout must be > 0 s, got {timeout}")
+        if isinstance(port, serial.SerialBase):
+            self._serial = port
+            self._port = port.port or "serial"
+        elif isinstance(port, str) and port:
+            self._port = port
+            try:
+                self._serial = serial.serial_for_url(port, baudrate=baudrate, timeout=timeout,
+                                                     write_timeout=2.0, exclusive=True)
+            except TypeError:  # URL handlers that do not take 'exclusive'
+                self._serial = serial.serial_for_url(port, baudrate=baudrate, timeout=timeout,
+                                                     write_timeout=2.0)
+            except (serial.SerialException, OSError, ValueError) as exc:
+                raise DomePortError(f"cannot open dome port {port}: {exc}") from exc
+        else:
+            raise TypeError(f"port must be a device path, URL or serial object, got {port!r}")
+
+    @property
+    def name(self) -> str:
+        """Get the port name or URL."""
+        return self._port
+
+    @property
+    def is_open(self) -> bool:
+        """Get whether the port is open."""
+        return bool(self._serial.is_open)
+
+    def _write(self, data: bytes) -> None:
+        self._serial.write(data)
+        self._serial.flush()
+
+    def _read_some(self, timeout: float) -> bytes:
+        self._serial.timeout = timeout
+        waiting = self._serial.in_waiting
+        return self._serial.read(max(1, waiting))
+
+    def _reset_input(self) -> None:
+        self._serial.reset_input_buffer()
+
+    def close(self) -> None:
+        try:
+            self._serial.close()
+        except (serial.SerialException, OSError):  # closing a vanished device
+            pass
+
+
+def open_transport(port: str | serial.SerialBase | Transport, **kwargs) -> Transport:
+    """Return ``port`` if it is a Transport, else a :class:`SerialTransport` opened on it."""
+    if isinstance(port, Transport):
+        return port
+    return SerialTransport(port, **kwargs)

@@ -1,0 +1,198 @@
+"""Per-pixel coefficient fits: projectors from N light samples to a bundle's coefficient planes.
+
+A projector maps pixels, uint8 or float of shape (npix, N, 3) (N lights, RGB 0..255), to
+coefficients of shape (npix, nplanes) in relight's 0..255 units, ready for quantisation.
+
+- PTM (rgb) and HSH: least squares of each channel on the light terms, ``c = pinv(A)·b``, with
+  plane ``3·term + channel`` (relight-format §1.4, §2.7).
+- LPTM (lrgb): planes 0–2 the pixel's base colour (a mean weighted toward 45° elevation), then
+  the polynomial fit of the luminance relative to that colour.
+- PCA types (rbf, bilinear, rgb or ycc): a linear map ``pre`` from the 3N samples to the
+  D-dimensional response the basis lives in (identity for RBF, the Tikhonov resampling for
+  BILINEAR, YCoCg per light for YCC), then least-squares coefficients against the dequantised
+  basis. Everything is linear, so the whole projection is one matrix (3N × nplanes).
+
+Examples
+--------
+>>> import numpy as np
+>>> from encode.weights import ptm_weights
+>>> lights = np.array([[0, 0, 1], [0.6, 0, 0.8], [0, 0.6, 0.8], [-0.6, 0, 0.8], [0, -0.6, 0.8],
+...                    [0.4, 0.4, 0.82]])
+>>> coeffs = np.array([100.0, 30.0, -20.0, 5.0, 2.0, -4.0])      # one pixel, grey, 6 terms
+>>> pixels = np.repeat((ptm_weights(lights, 6) @ coeffs)[None, :, None], 3, axis=2)
+>>> projector = polynomial_projector(ptm_weights(lights, 6))
+>>> projector(pixels)[0, ::3].round(3).tolist()
+[100.0, 30.0, -20.0, 5.0, 2.0, -4.0]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from encode.colour import rgb_to_ycc
+from encode.weights import ptm_weights
+
+__all__ = [
+    "LinearProjector",
+    "LptmProjector",
+    "as_float_pixels",
+    "polynomial_projector",
+    "lptm_base_weights",
+    "lptm_projector",
+    "response_operator",
+    "pca_projector",
+]
+
+
+def as_float_pixels(pixels) -> np.ndarray:
+    """Return pixels (npix, N, 3) as a C-contiguous float32 array (one copy from any layout)."""
+    array = np.asarray(pixels)
+    if array.ndim != 3 or array.shape[2] != 3:
+        raise ValueError(f"pixels must have shape (npix, N, 3), got {array.shape}")
+    if array.dtype == np.float32 and array.flags.c_contiguous:
+        return array
+    out = np.empty(array.shape, np.float32)
+    out[...] = array
+    return out
+
+
+@dataclass(frozen=True)
+class LinearProjector:
+    """Coefficients ``x @ matrix + offset`` of the flattened samples ``x`` (3N values per pixel)."""
+
+    matrix: np.ndarray  # (3N, P) float32
+    offset: np.ndarray  # (P,) float32
+
+    @property
+    def nplanes(self) -> int:
+        """Get the number of coefficient planes."""
+        return self.matrix.shape[1]
+
+    def __call__(self, pixels) -> np.ndarray:
+        x = as_float_pixels(pixels)
+        out = x.reshape(x.shape[0], -1) @ self.matrix
+        out += self.offset
+        return out
+
+
+def polynomial_projector(weights) -> LinearProjector:
+    """Return the RGB least-squares projector for light terms ``weights`` (N × T): 3T planes.
+
+    Raises
+    ------
+    ValueError
+        If there are fewer lights than terms, or the terms are degenerate at these lights.
+    """
+    a = np.asarray(weights, dtype=np.float64)
+    n, t = a.shape
+    if n < t or np.linalg.matrix_rank(a) < t:
+        raise ValueError(f"{t} terms cannot be fitted from these {n} lights (rank-deficient design)")
+    inverse = np.linalg.pinv(a)  # (T, N)
+    matrix = np.einsum("ti,kl->iktl", inverse, np.eye(3)).reshape(3 * n, 3 * t)
+    return LinearProjector(matrix.astype(np.float32), np.zeros(3 * t, np.float32))
+
+
+def lptm_base_weights(lights) -> np.ndarray:
+    """Return relight's LPTM base-colour weights ``0.25 − (asin(lz)/(π/2) − 0.5)²``, summing to 1.
+
+    The weight is zero at the zenith and the horizon and largest at 45° elevation; if every
+    weight is zero the plain mean is used.
+
+    Examples
+    --------
+    >>> lptm_base_weights([[0, 0, 1], [0.7071, 0, 0.7071]]).round(3).tolist()
+    [0.0, 1.0]
+    """
+    lz = np.clip(np.asarray(lights, dtype=np.float64)[:, 2], -1.0, 1.0)
+    w = np.maximum(0.25 - (np.arcsin(lz) / (np.pi / 2) - 0.5) ** 2, 0.0)
+    if w.sum() <= 0:
+        w = np.ones_like(w)
+    return w / w.sum()
+
+
+@dataclass(frozen=True)
+class LptmProjector:
+    """LPTM: base colour (3 planes, raw) then the luminance polynomial (``nterms`` planes)."""
+
+    base_weights: np.ndarray  # (N,)
+    inverse: np.ndarray  # (T, N) pseudo-inverse of the polynomial terms
+
+    @property
+    def nplanes(self) -> int:
+        """Get the number of coefficient planes."""
+        return 3 + self.inverse.shape[0]
+
+    def __call__(self, pixels) -> np.ndarray:
+        x = as_float_pixels(pixels)
+        base = np.einsum("i,sik->sk", self.base_weights.astype(np.float32), x)
+        total = base.sum(axis=1)
+        gain = np.divide(255.0, total, out=np.zeros_like(total), where=total > 1e-3)
+        luminance = x.sum(axis=2) * gain[:, None]
+        return np.concatenate([base, luminance @ self.inverse.T.astype(np.float32)], axis=1)
+
+
+def lptm_projector(lights, nterms: int) -> LptmProjector:
+    """Return the LPTM projector (``nterms`` 3 or 6: 6 or 9 planes).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lights = np.array([[0, 0, 1], [0.6, 0, 0.8], [0, 0.6, 0.8], [-0.6, 0, 0.8]])
+    >>> pixels = np.full((1, 4, 3), [200.0, 100.0, 50.0])
+    >>> (lptm_projector(lights, 3)(pixels).round(2) + 0.0).tolist()
+    [[200.0, 100.0, 50.0, 255.0, 0.0, 0.0]]
+    """
+    a = ptm_weights(lights, nterms)
+    if a.shape[0] < nterms or np.linalg.matrix_rank(a) < nterms:
+        raise ValueError(f"{nterms} terms cannot be fitted from these {a.shape[0]} lights")
+    return LptmProjector(lptm_base_weights(lights), np.linalg.pinv(a))
+
+
+def response_operator(nlights: int, *, resample=None, ycc: bool = False) -> np.ndarray:
+    """Return the matrix (3N × 3G) from flattened light samples to the basis' response space.
+
+    Parameters
+    ----------
+    nlights : int
+        N.
+    resample : array_like of shape (G, N), optional
+        A BILINEAR resampling matrix; identity (G = N) when omitted.
+    ycc : bool, optional
+        Convert each sample to relight's YCoCg first.
+
+    Examples
+    --------
+    >>> response_operator(1, ycc=True).round(2).tolist()
+    [[0.25, 1.0, -0.5], [0.5, 0.0, 1.0], [0.25, -1.0, -0.5]]
+    """
+    m = np.eye(nlights) if resample is None else np.asarray(resample, dtype=np.float64)
+    colour = rgb_to_ycc(np.eye(3)) if ycc else np.eye(3)
+    return np.kron(m.T, colour)
+
+
+def pca_projector(pre, mean, vectors) -> LinearProjector:
+    """Return the projector ``x ↦ pinv(E)·(pre(x) − mean)`` for a (dequantised) PCA basis.
+
+    Parameters
+    ----------
+    pre : array_like of shape (3N, D)
+        From :func:`response_operator`.
+    mean : array_like of shape (ndim, 3), D = 3·ndim
+    vectors : array_like of shape (P, ndim, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = pca_projector(np.eye(3), [[10.0, 10.0, 10.0]], [[[1.0, 0.0, 0.0]]])
+    >>> p(np.array([[[30.0, 10.0, 10.0]]])).tolist()
+    [[20.0]]
+    """
+    e = np.asarray(vectors, dtype=np.float64)
+    e = e.reshape(e.shape[0], -1)
+    inverse = np.linalg.pinv(e)  # (D, P)
+    pre = np.asarray(pre, dtype=np.float64)
+    matrix = pre @ inverse
+    offset = -(np.asarray(mean, dtype=np.float64).reshape(-1) @ inverse)
+    return LinearProjector(matrix.astype(np.float32), offset.astype(np.float32))

@@ -1,0 +1,186 @@
+"""Fitting one encoding method from a pixel sample: projector, quantisation and basis.
+
+:func:`fit_method` takes a sample of pixels (S, N, 3) at the N fit lights and returns everything
+the projection pass and ``info.json`` need: the projector, per-plane ``scale``/``bias`` from the
+sample's coefficients (0.25 %/99.75 % quantiles, as relight), the quantised basis and ``range``
+for the PCA types, and the kernel widths with how they were chosen.
+
+Examples
+--------
+>>> import numpy as np
+>>> from encode.weights import hsh_weights, octahedral_directions
+>>> lights = octahedral_directions(6)
+>>> lights = lights[lights[:, 2] > 0.15]
+>>> rng = np.random.default_rng(0)
+>>> coeffs = rng.uniform(-20, 20, size=(200, 9, 3)); coeffs[:, 0] += 250
+>>> sample = np.einsum("nt,stk->snk", hsh_weights(lights), coeffs)
+>>> fitted = fit_method(sample, lights, method="hsh", planes=27)
+>>> fitted.info["colorspace"], fitted.projector.nplanes
+('rgb', 27)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from encode.colour import rgb_to_ycc, ycc_to_rgb
+from encode.fit import lptm_projector, pca_projector, polynomial_projector, response_operator
+from encode.pca import mrgb_basis, mycc_basis
+from encode.quantise import (
+    coefficient_range,
+    dequantise_basis,
+    dequantise_planes,
+    quantise_basis,
+    quantise_planes,
+    scale_bias,
+)
+from encode.resample import resample, resample_matrix
+from encode.tuning import (
+    PRIOR_FACTORS,
+    REGULARISATIONS,
+    choose_bilinear_prior,
+    choose_rbf_sigma,
+    light_spacing,
+)
+from encode.weights import hsh_weights, ptm_weights
+
+__all__ = ["Fitted", "fit_method", "QUANTILE"]
+
+#: relight's range compression (``-Q``): the planes span the 0.25 % … 99.75 % quantiles.
+QUANTILE = 0.995
+#: Sample pixels used by the cross-validations.
+CV_PIXELS = 16384
+
+
+@dataclass
+class Fitted:
+    """A fitted method: ``projector(pixels)`` gives coefficients; ``info`` holds BundleInfo fields."""
+
+    projector: object
+    scale: np.ndarray
+    bias: np.ndarray
+    info: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+
+def _quantisation(coeffs: np.ndarray, *, raw: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = coefficient_range(coeffs, quantile=QUANTILE)
+    scale, bias = scale_bias(lo, hi)
+    scale[:raw], bias[:raw] = 1.0, 0.0  # LRGB base colour is stored raw
+    return scale, bias
+
+
+def _polynomial(sample, lights, method: str, planes: int) -> Fitted:
+    if method == "lptm":
+        projector = lptm_projector(lights, planes - 3)
+        info = {"type": "ptm", "colorspace": "lrgb"}
+        raw = 3
+    else:
+        weigh = ptm_weights if method == "ptm" else hsh_weights
+        projector = polynomial_projector(weigh(lights, planes // 3))
+        info = {"type": method, "colorspace": "rgb"}
+        raw = 0
+    scale, bias = _quantisation(projector(sample), raw=raw)
+    return Fitted(projector, scale, bias, info)
+
+
+def _reconstruct(coeffs, scale, bias, mean, vectors, *, ycc: bool) -> np.ndarray:
+    """The viewer's reconstruction at every basis sample (lights for RBF) of quantised coeffs."""
+    c = dequantise_planes(quantise_planes(coeffs, scale, bias), scale, bias).astype(np.float64)
+    recon = mean[None] + np.einsum("sp,pdk->sdk", c, vectors)
+    return ycc_to_rgb(recon) if ycc else recon
+
+
+def fit_method(
+    sample,
+    lights,
+    *,
+    method: str,
+    planes: int,
+    ycc_planes: tuple[int, int] | None = None,
+    ycc_base: str = "bilinear",
+    sigma: float | None = None,
+    regularisation: float | None = None,
+    resolution: int = 8,
+) -> Fitted:
+    """Fit ``method`` to a pixel sample.
+
+    Parameters
+    ----------
+    sample : array_like of shape (S, N, 3)
+        Sample pixels (RGB 0..255) at the N fit lights.
+    lights : array_like of shape (N, 3)
+        Unit fit lights.
+    method : {"ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"}
+    planes : int
+        Coefficient planes (already validated by the caller).
+    ycc_planes : (ny, nc), optional
+        Luma and chroma components for ``"ycc"``.
+    ycc_base : {"bilinear", "rbf"}, optional
+        Interpolation of the ycc basis.
+    sigma : float, optional
+        RBF kernel width or BILINEAR prior width; cross-validated when omitted.
+    regularisation : float, optional
+        BILINEAR Tikhonov weight; cross-validated with the prior width when both are omitted,
+        else 0.1.
+    resolution : int, optional
+        BILINEAR grid side.
+
+    Returns
+    -------
+    Fitted
+    """
+    x = np.asarray(sample, dtype=np.float32)
+    lights = np.asarray(lights, dtype=np.float64)
+    if method in ("ptm", "lptm", "hsh"):
+        return _polynomial(x, lights, method, planes)
+    ycc = method == "ycc"
+    kind = ycc_base if ycc else method
+    n = lights.shape[0]
+    info: dict = {"type": kind, "colorspace": "mycc" if ycc else "mrgb"}
+    extra: dict = {}
+    matrix = None
+    if kind == "bilinear":
+        if sigma is None or regularisation is None:
+            factors = PRIOR_FACTORS if sigma is None else (sigma / light_spacing(lights),)
+            regs = REGULARISATIONS if regularisation is None else (regularisation,)
+            tuning = choose_bilinear_prior(
+                x, lights, resolution, factors=factors, regularisations=regs, max_pixels=CV_PIXELS
+            )
+            sigma = float(sigma) if sigma is not None else tuning.value[0]
+            regularisation = float(regularisation) if regularisation is not None else tuning.value[1]
+            extra["prior"] = {"sigma": sigma, "regularisation": regularisation, **tuning.as_dict()}
+        else:
+            extra["prior"] = {"sigma": sigma, "regularisation": regularisation, "chosen_by": "given"}
+        matrix = resample_matrix(lights, resolution, sigma=sigma, regularisation=regularisation)
+        info["resolution"] = int(resolution)
+        responses = resample(x, matrix)
+    else:
+        responses = x
+    if ycc:
+        responses = rgb_to_ycc(responses)
+        ny, nc = ycc_planes
+        mean, vectors = mycc_basis(responses, ny, nc)
+        info["yccplanes"] = (ny, nc, nc)
+    else:
+        mean, vectors = mrgb_basis(responses, planes)
+    del responses
+    basis, rng = quantise_basis(mean, vectors)
+    mean_q, vectors_q = dequantise_basis(basis, rng)
+    projector = pca_projector(response_operator(n, resample=matrix, ycc=ycc), mean_q, vectors_q)
+    coeffs = projector(x)
+    scale, bias = _quantisation(coeffs)
+    info.update(basis=basis, range=rng)
+    if kind == "rbf":
+        if sigma is None:
+            pick = np.unique(np.linspace(0, x.shape[0] - 1, min(x.shape[0], CV_PIXELS)).astype(np.int64))
+            recon = _reconstruct(coeffs[pick], scale, bias, mean_q, vectors_q, ycc=ycc)
+            tuning = choose_rbf_sigma(recon, x[pick], lights, max_pixels=CV_PIXELS)
+            sigma = tuning.value[0]
+            extra["sigma"] = {"value": sigma, **tuning.as_dict()}
+        else:
+            extra["sigma"] = {"value": float(sigma), "chosen_by": "given"}
+        info["sigma"] = float(sigma)
+    return Fitted(projector, scale, bias, info, extra)

@@ -1,0 +1,450 @@
+"""Reading the input images of an RTI stack and matching them to their lights.
+
+Images are JPEG, PNG (8 or 16 bit) or TIFF (8, 16 bit or 32-bit float), colour or grey. The
+encoder works in sRGB display units (0..255, as the viewers expect): 8-bit images are taken as
+sRGB as stored, 16-bit and float images as linear (the output of ``rtiflow develop``) and are
+converted with the sRGB curve. ``space="srgb"`` or ``"linear"`` overrides that guess. EXIF
+orientation is ignored, as relight does: every image of a stack comes from the same camera pose.
+
+Examples
+--------
+>>> import tempfile, pathlib, numpy as np, cv2
+>>> folder = pathlib.Path(tempfile.mkdtemp())
+>>> _ = cv2.imwrite(str(folder / "a.png"), np.full((2, 3, 3), 65535, np.uint16))
+>>> probe_image(folder / "a.png")
+ImageHeader(width=3, height=2, bits=16)
+>>> read_image(folder / "a.png")[0, 0].tolist()
+[255.0, 255.0, 255.0]
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image
+
+from encode.colour import srgb_decode, srgb_encode
+from encode.errors import InputError
+
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "ImageHeader",
+    "MatchedInputs",
+    "probe_image",
+    "check_images",
+    "read_image",
+    "read_image_uint8",
+    "list_images",
+    "match_images",
+]
+
+#: File name endings read as images (case-insensitive).
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
+
+SPACES = ("auto", "srgb", "linear")
+PROFILES = ("sRGB", "RGB")
+
+
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file's header says: size and bits per sample (8, 16 or 32 for float)."""
+
+    width: int
+    height: int
+    bits: int
+
+
+def _png_header(data: bytes, path: Path) -> ImageHeader:
+    if len(data) < 33 or data[12:16] != b"IHDR":
+        raise InputError(f"{path}: not a readable PNG (no IHDR chunk)")
+    width, height, bits = struct.unpack(">IIB", data[16:25])
+    return ImageHeader(width, height, 16 if bits == 16 else 8)
+
+
+_TIFF_TYPES = {3: ("H", 2), 4: ("I", 4)}
+
+
+def _tiff_header(path: Path) -> ImageHeader:
+    with open(path, "rb") as handle:
+        head = handle.read(8)
+        order = {b"II": "<", b"MM": ">"}.get(head[:2])
+        if order is None or len(head) < 8 or struct.unpack(order + "H", head[2:4])[0] != 42:
+            raise InputError(f"{path}: not a readable TIFF (bad header)")
+        handle.seek(struct.unpack(order + "I", head[4:8])[0])
+        count_bytes = handle.read(2)
+        if len(count_bytes) < 2:
+            raise InputError(f"{path}: not a readable TIFF (truncated directory)")
+        (count,) = struct.unpack(order + "H", count_bytes)
+        entries = handle.read(12 * count)
+    tags = {}
+    for k in range(len(entries) // 12):
+        tag, kind, n = struct.unpack(order + "HHI", entries[12 * k : 12 * k + 8])
+        if kind in _TIFF_TYPES and n >= 1:
+            code, size = _TIFF_TYPES[kind]
+            tags[tag] = struct.unpack(order + code, entries[12 * k + 8 : 12 * k + 8 + size])[0]
+    if 256 not in tags or 257 not in tags:
+        raise InputError(f"{path}: not a readable TIFF (no image size)")
+    bits = 32 if tags.get(339) == 3 else (16 if tags.get(258, 8) == 16 else 8)
+    return ImageHeader(int(tags[256]), int(tags[257]), bits)
+
+
+def probe_image(path) -> ImageHeader:
+    """Read an image's size and bit depth from its header, without decoding it.
+
+    Parameters
+    ----------
+    path : path-like
+        A JPEG, PNG or TIFF file.
+
+    Returns
+    -------
+    ImageHeader
+
+    Raises
+    ------
+    InputError
+        If the file is missing, empty or not an image of a supported kind.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            start = handle.read(64)
+    except FileNotFoundError:
+        raise InputError(f"{path}: image not found") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
+    if not start:
+        raise InputError(f"{path}: empty file, not an image")
+    if start.startswith(b"\x89PNG"):
+        return _png_header(start, path)
+    if start[:2] in (b"II", b"MM"):
+        return _tiff_header(path)
+    if start.startswith(b"\xff\xd8"):
+        try:
+            with Image.open(path) as image:
+                width, height = image.size
+        except Exception as exc:  # Pillow raises many kinds for a broken header
+            raise InputError(f"{path}: corrupt JPEG header ({exc})") from None
+        return ImageHeader(width, height, 8)
+    raise InputError(f"{path}: not a JPEG, PNG or TIFF image")
+
+
+def check_images(paths) -> ImageHeader:
+    """Check that every image can be probed and that all share one size and one bit depth.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        The stack's images.
+
+    Returns
+    -------
+    ImageHeader
+        The common header.
+
+    Raises
+    ------
+    InputError
+        Naming the first file that is missing, unreadable, or differs from the first image.
+    """
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise InputError("no input images")
+    first = probe_image(paths[0])
+    for path in paths[1:]:
+        header = probe_image(path)
+        if (header.width, header.height) != (first.width, first.height):
+            raise InputError(
+                f"{path}: image is {header.width}x{header.height} but {paths[0].name} is "
+                f"{first.width}x{first.height}; all images must have the same size"
+            )
+        if header.bits != first.bits:
+            raise InputError(
+                f"{path}: {_depth(header.bits)} image but {paths[0].name} is {_depth(first.bits)}; "
+                "all images must have the same bit depth"
+            )
+    return first
+
+
+def _depth(bits: int) -> str:
+    return "32-bit float" if bits == 32 else f"{bits}-bit"
+
+
+def _decode(path: Path) -> np.ndarray:
+    """Decode a file to an RGB array (H, W, 3) of its stored dtype (uint8, uint16 or float32)."""
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except FileNotFoundError:
+        raise InputError(f"{path}: image not found") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
+    if data.size < 8:
+        raise InputError(f"{path}: empty or truncated file, not an image")
+    if data[0] == 0xFF and data[1] == 0xD8:
+        raw = data.tobytes()
+        if raw.rfind(b"\xff\xd9") < raw.rfind(b"\xff\xda"):
+            raise InputError(f"{path}: truncated JPEG (no end-of-image marker after the last scan)")
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise InputError(f"{path}: corrupt or unreadable image (cannot decode it)")
+    if image.ndim == 2:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
+    elif image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
+    elif image.shape[2] == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    else:
+        raise InputError(f"{path}: {image.shape[2]} channels, expected grey, RGB or RGBA")
+    if image.dtype not in (np.uint8, np.uint16, np.float32):
+        raise InputError(f"{path}: unsupported sample type {image.dtype}")
+    return image
+
+
+def _is_linear(dtype, space: str) -> bool:
+    if space == "auto":
+        return dtype != np.uint8
+    return space == "linear"
+
+
+def _check_options(space: str, profile: str = "sRGB") -> None:
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    if profile not in PROFILES:
+        raise ValueError(f"profile must be one of {PROFILES}, got {profile!r}")
+
+
+def read_image(path, *, space: str = "auto") -> np.ndarray:
+    """Read an image as float32 sRGB display values in 0..255.
+
+    Parameters
+    ----------
+    path : path-like
+        A JPEG, PNG or TIFF file.
+    space : {"auto", "srgb", "linear"}, optional
+        How the stored values are encoded. ``"auto"``: 8-bit is sRGB, 16-bit and float are linear.
+
+    Returns
+    -------
+    ndarray of shape (H, W, 3), float32
+
+    Raises
+    ------
+    InputError
+        If the file is missing or cannot be decoded.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np, cv2
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "grey.png"
+    >>> _ = cv2.imwrite(str(path), np.full((1, 2), 128, np.uint8))
+    >>> read_image(path).shape, round(float(read_image(path, space="linear")[0, 0, 0]), 2)
+    ((1, 2, 3), 187.84)
+    """
+    _check_options(space)
+    path = Path(path)
+    image = _decode(path)
+    full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(image.dtype, 1.0)
+    values = image.astype(np.float64) / full
+    if _is_linear(image.dtype, space):
+        values = srgb_encode(values)
+    return (values * 255.0).astype(np.float32)
+
+
+def _lut(bits: int, linear_in: bool, profile: str) -> np.ndarray | None:
+    """Return a table from stored integer values to output uint8 values, or None for identity."""
+    top = 255 if bits == 8 else 65535
+    x = np.arange(top + 1, dtype=np.float64) / top
+    if profile == "sRGB" and linear_in:
+        x = srgb_encode(x)
+    elif profile == "RGB" and not linear_in:
+        x = srgb_decode(x)
+    elif bits == 8:
+        return None
+    return np.round(x * 255).astype(np.uint8)
+
+
+def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB") -> np.ndarray:
+    """Read an image as uint8 RGB in the encoder's working space (the stack's storage).
+
+    Parameters
+    ----------
+    path : path-like
+        A JPEG, PNG or TIFF file.
+    space : {"auto", "srgb", "linear"}, optional
+        How the stored values are encoded (see :func:`read_image`).
+    profile : {"sRGB", "RGB"}, optional
+        The working space: sRGB display values (default) or linear RGB (relight-cli's default,
+        ``colorprofile: "RGB"``).
+
+    Returns
+    -------
+    ndarray of shape (H, W, 3), uint8
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np, cv2
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "lin.tif"
+    >>> _ = cv2.imwrite(str(path), np.full((1, 1, 3), 13107, np.uint16))
+    >>> read_image_uint8(path)[0, 0].tolist(), read_image_uint8(path, profile="RGB")[0, 0].tolist()
+    ([124, 124, 124], [51, 51, 51])
+    """
+    _check_options(space, profile)
+    path = Path(path)
+    image = _decode(path)
+    linear_in = _is_linear(image.dtype, space)
+    if image.dtype == np.float32:
+        out = np.empty(image.shape, np.uint8)
+        for r0 in range(0, image.shape[0], 256):
+            band = np.clip(image[r0 : r0 + 256], 0.0, 1.0)
+            if profile == "sRGB" and linear_in:
+                band = srgb_encode(band)
+            elif profile == "RGB" and not linear_in:
+                band = srgb_decode(band)
+            out[r0 : r0 + 256] = np.round(band * 255)
+        return out
+    table = _lut(8 if image.dtype == np.uint8 else 16, linear_in, profile)
+    return image if table is None else table[image]
+
+
+def list_images(folder) -> list[Path]:
+    """Return the image files directly inside ``folder``, sorted by name ignoring case.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> for name in ("b.JPG", "A.png", "notes.txt", ".hidden.jpg"):
+    ...     _ = (folder / name).write_bytes(b"")
+    >>> [p.name for p in list_images(folder)]
+    ['A.png', 'b.JPG']
+    """
+    folder = Path(folder)
+    files = [
+        p
+        for p in folder.iterdir()
+        if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".") and p.is_file()
+    ]
+    return sorted(files, key=lambda p: (p.name.lower(), p.name))
+
+
+@dataclass(frozen=True)
+class MatchedInputs:
+    """Images matched to their lights.
+
+    Attributes
+    ----------
+    paths : tuple of Path
+        One image per light, in light order.
+    lights : ndarray of shape (N, 3)
+        Unit light directions.
+    note : str or None
+        Set when the images were matched by sorted order because the names did not resolve.
+    """
+
+    paths: tuple[Path, ...]
+    lights: np.ndarray
+    note: str | None = None
+
+
+def _resolve(folder: Path, name: str, by_lower: dict[str, Path]) -> Path | None:
+    name = name.replace("\\", "/").strip()
+    candidate = folder / name
+    if name and not name.startswith("/") and candidate.is_file():
+        return candidate
+    base = name.rsplit("/", 1)[-1]
+    if base and (folder / base).is_file():
+        return folder / base
+    return by_lower.get(base.lower())
+
+
+def match_images(folder, names, vectors, *, source: str = "the .lp file") -> MatchedInputs:
+    """Match the names of a light file to the images of a folder.
+
+    Names resolve as a path relative to ``folder``, else by their last component, else by that
+    component ignoring case. When every name resolves the light file decides the order; when no
+    name resolves, the folder's images are taken in sorted name order (relight's only rule) and
+    ``note`` says so.
+
+    Parameters
+    ----------
+    folder : path-like
+        The input folder.
+    names : sequence of str
+        Image names from the light file, one per light.
+    vectors : array_like of shape (N, 3)
+        Light vectors (need not be unit length).
+    source : str, optional
+        The light file's name, used in messages.
+
+    Returns
+    -------
+    MatchedInputs
+
+    Raises
+    ------
+    InputError
+        A zero or non-finite vector, a name that does not resolve while others do, two names for
+        one file, or a number of images that differs from the number of lights.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> for name in ("IMG_2.jpg", "IMG_1.jpg"):
+    ...     _ = (folder / name).write_bytes(b"")
+    >>> m = match_images(folder, ["img_2.JPG", "IMG_1.jpg"], [[0, 0, 2], [0, 1, 1]])
+    >>> [p.name for p in m.paths], m.lights[0].tolist(), m.note
+    (['IMG_2.jpg', 'IMG_1.jpg'], [0.0, 0.0, 1.0], None)
+    >>> match_images(folder, ["a.jpg", "b.jpg"], [[0, 0, 1], [0, 1, 1]]).note[:40]
+    'light names in the .lp file match no ima'
+    """
+    folder = Path(folder)
+    names = [str(n) for n in names]
+    vectors = np.asarray(vectors, dtype=np.float64)
+    if vectors.shape != (len(names), 3):
+        raise ValueError(f"vectors must have shape ({len(names)}, 3), got {vectors.shape}")
+    if not folder.is_dir():
+        raise InputError(f"{folder}: input folder not found")
+    norms = np.linalg.norm(vectors, axis=1)
+    for i, (name, norm) in enumerate(zip(names, norms)):
+        if not np.isfinite(norm) or norm < 1e-6:
+            raise InputError(f"{source}: light {i + 1} ({name}) is a zero or invalid vector")
+    lights = vectors / norms[:, None]
+    images = list_images(folder)
+    by_lower = {p.name.lower(): p for p in images}
+    resolved = [_resolve(folder, name, by_lower) for name in names]
+    if not any(resolved):
+        if not images:
+            raise InputError(f"{folder}: no images (JPEG, PNG or TIFF) in the input folder")
+        if len(images) != len(names):
+            raise InputError(
+                f"{source}: lists {len(names)} lights but {folder} holds {len(images)} images "
+                "(and the names do not match the files)"
+            )
+        note = (
+            f"light names in {source} match no image in {folder}; images matched to lights in "
+            f"sorted name order ({images[0].name} ... {images[-1].name})"
+        )
+        return MatchedInputs(tuple(images), lights, note)
+    for name, path in zip(names, resolved):
+        if path is None:
+            raise InputError(f"{folder / name}: image listed in {source} not found")
+    seen: dict[Path, str] = {}
+    for name, path in zip(names, resolved):
+        key = path.resolve()
+        if key in seen:
+            raise InputError(f"{source}: {seen[key]!r} and {name!r} name the same image {path}")
+        seen[key] = name
+    extra = [p for p in images if p.resolve() not in seen]
+    if extra:
+        listed = ", ".join(p.name for p in extra[:3]) + (" ..." if len(extra) > 3 else "")
+        raise InputError(
+            f"{source}: lists {len(names)} lights but {folder} holds {len(images)} images "
+            f"(not in {source}: {listed})"
+        )
+    return MatchedInputs(tuple(resolved), lights, None)

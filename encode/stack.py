@@ -1,0 +1,115 @@
+"""A disk-backed stack of N images, read back pixel-major one band of rows at a time.
+
+The encoder decodes every input image once, writes it into a temporary file here and later
+projects the pixels band by band. The file is laid out in row bands; inside a band the N images
+follow each other, so writing one image is one contiguous write per band and reading a band is
+one contiguous read. The file is accessed with ``pread``/``pwrite``, never memory-mapped, so the
+stack's pages live in the OS page cache and do not count toward the process's resident memory.
+
+Examples
+--------
+>>> import numpy as np, tempfile
+>>> images = np.arange(2 * 3 * 4 * 3, dtype=np.uint8).reshape(2, 3, 4, 3)
+>>> with PixelStack(tempfile.mkdtemp(), count=2, height=3, width=4, band_rows=2) as stack:
+...     for i, image in enumerate(images):
+...         stack.write_image(i, image)
+...     band = stack.read_band(1)
+>>> stack.bands, band.shape, band[0].tolist() == [images[0, 2, 0].tolist(), images[1, 2, 0].tolist()]
+([(0, 2), (2, 3)], (4, 2, 3), True)
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["PixelStack", "band_rows_for"]
+
+
+def band_rows_for(width: int, count: int, *, band_bytes: int = 16 << 20) -> int:
+    """Return how many rows make a band of about ``band_bytes`` uint8 samples (at least one row).
+
+    Examples
+    --------
+    >>> band_rows_for(4096, 48, band_bytes=4 << 20)
+    7
+    """
+    return max(1, band_bytes // max(1, width * count * 3))
+
+
+class PixelStack:
+    """N uint8 RGB images of one size in a temporary file, removed on :meth:`close`.
+
+    Parameters
+    ----------
+    folder : path-like or None
+        Where to create the temporary folder (default: the system's temporary folder).
+    count : int
+        Number of images N.
+    height, width : int
+        Image size.
+    band_rows : int
+        Rows per band.
+    """
+
+    def __init__(self, folder, *, count: int, height: int, width: int, band_rows: int) -> None:
+        if min(count, height, width, band_rows) < 1:
+            raise ValueError("count, height, width and band_rows must be positive")
+        self.count, self.height, self.width = int(count), int(height), int(width)
+        self.bands = [(r0, min(r0 + band_rows, height)) for r0 in range(0, height, band_rows)]
+        self._dir = Path(tempfile.mkdtemp(prefix="rtiflow-stack-", dir=folder))
+        self.path = self._dir / "stack.u8"
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
+        try:
+            os.ftruncate(self._fd, self.count * self.height * self.width * 3)
+        except OSError:
+            self.close()
+            raise
+
+    def _offset(self, band: int) -> int:
+        return self.bands[band][0] * self.width * 3 * self.count
+
+    def write_image(self, index: int, image: np.ndarray) -> None:
+        """Store image ``index`` (uint8, shape (height, width, 3)); safe to call from several threads."""
+        if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
+            raise ValueError(f"image must be uint8 of shape {(self.height, self.width, 3)}, got {image.dtype} {image.shape}")
+        if not 0 <= index < self.count:
+            raise ValueError(f"index must be in [0, {self.count}), got {index}")
+        image = np.ascontiguousarray(image)
+        for b, (r0, r1) in enumerate(self.bands):
+            size = (r1 - r0) * self.width * 3
+            view = memoryview(image[r0:r1].reshape(-1))
+            written = 0
+            while written < size:
+                written += os.pwrite(self._fd, view[written:], self._offset(b) + index * size + written)
+
+    def read_band(self, band: int) -> np.ndarray:
+        """Return band ``band`` pixel-major: uint8 of shape (rows·width, N, 3), rows in row order."""
+        r0, r1 = self.bands[band]
+        npix = (r1 - r0) * self.width
+        buffer = np.empty(self.count * npix * 3, np.uint8)
+        view = memoryview(buffer)
+        done = 0
+        while done < buffer.size:
+            got = os.preadv(self._fd, [view[done:]], self._offset(band) + done)
+            if got == 0:
+                raise OSError(f"{self.path}: short read")
+            done += got
+        return buffer.reshape(self.count, npix, 3).transpose(1, 0, 2)
+
+    def close(self) -> None:
+        """Delete the temporary file and folder (idempotent)."""
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> PixelStack:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

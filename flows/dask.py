@@ -1,0 +1,114 @@
+"""Choosing the task runner: threads in this process, a local Dask cluster, or a Dask scheduler.
+
+The parallel steps of the flows (developing frames, encoding, ``process_pending`` over several
+captures) go through the flow's task runner. By default that is Prefect's thread pool; with
+``dask_workers=N`` a ``distributed.LocalCluster`` of N single-threaded worker processes is
+started for the flow run and stopped after it; with ``dask_address="tcp://host:8786"`` the tasks
+go to an existing Dask scheduler (``dask scheduler`` + ``dask worker`` on the machines, each with
+rtiflow installed). Hardware steps never leave the flow's own process: they are called inline.
+
+Dask worker processes find the Prefect API through ``PREFECT_API_URL`` in their environment,
+which :func:`flows.runtime.start_api` exports for the ephemeral server.
+
+Examples
+--------
+>>> describe_runner(RunnerChoice())
+'threads (2)'
+>>> describe_runner(RunnerChoice(dask_workers=3))
+'Dask LocalCluster, 3 workers'
+>>> describe_runner(RunnerChoice(dask_address="tcp://10.0.0.5:8786"))
+'Dask scheduler tcp://10.0.0.5:8786'
+>>> RunnerChoice(dask_workers=0)
+Traceback (most recent call last):
+...
+ValueError: dask_workers must be an integer >= 1, got 0
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+__all__ = ["RunnerChoice", "describe_runner", "make_task_runner"]
+
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc|ws|wss)://[^\s/]+$")
+
+
+@dataclass(frozen=True)
+class RunnerChoice:
+    """Which task runner a flow run uses; checked on construction.
+
+    Parameters
+    ----------
+    dask_address : str, optional
+        Address of a running Dask scheduler, ``tcp://HOST:PORT``.
+    dask_workers : int, optional
+        Start a LocalCluster with this many single-threaded worker processes.
+    threads : int
+        Threads of the default thread-pool runner (no Dask).
+    """
+
+    dask_address: str | None = None
+    dask_workers: int | None = None
+    threads: int = 2
+
+    def __post_init__(self) -> None:
+        if self.dask_address is not None and self.dask_workers is not None:
+            raise ValueError("give dask_address or dask_workers, not both")
+        if self.dask_address is not None and not _ADDRESS.match(self.dask_address):
+            raise ValueError(
+                f"dask_address must look like tcp://HOST:PORT, got {self.dask_address!r}"
+            )
+        if self.dask_workers is not None and (
+            isinstance(self.dask_workers, bool)
+            or not isinstance(self.dask_workers, int)
+            or self.dask_workers < 1
+        ):
+            raise ValueError(f"dask_workers must be an integer >= 1, got {self.dask_workers!r}")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1:
+            raise ValueError(f"threads must be an integer >= 1, got {self.threads!r}")
+
+    @property
+    def uses_dask(self) -> bool:
+        """True when the tasks run on Dask."""
+        return self.dask_address is not None or self.dask_workers is not None
+
+
+def describe_runner(choice: RunnerChoice) -> str:
+    """Say in words where the parallel tasks of ``choice`` run."""
+    if choice.dask_address:
+        return f"Dask scheduler {choice.dask_address}"
+    if choice.dask_workers:
+        plural = "s" if choice.dask_workers > 1 else ""
+        return f"Dask LocalCluster, {choice.dask_workers} worker{plural}"
+    return f"threads ({choice.threads})"
+
+
+def make_task_runner(choice: RunnerChoice):
+    """Return a fresh Prefect task runner for ``choice`` (use with ``flow.with_options``).
+
+    A LocalCluster uses worker processes (``processes=True``, one thread each, no dashboard), so
+    the numerical libraries of the tasks do not share one interpreter lock.
+    """
+    if not choice.uses_dask:
+        from prefect.task_runners import ThreadPoolTaskRunner
+
+        return ThreadPoolTaskRunner(max_workers=choice.threads)
+    try:
+        from prefect_dask import DaskTaskRunner
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise RuntimeError(
+            "Dask needs the prefect-dask package: pip install -e '.[dask]'"
+        ) from exc
+    if choice.dask_address:
+        return DaskTaskRunner(address=choice.dask_address)
+    return DaskTaskRunner(
+        cluster_class="distributed.LocalCluster",
+        cluster_kwargs={
+            "n_workers": choice.dask_workers,
+            "threads_per_worker": 1,
+            "processes": True,
+            "dashboard_address": None,
+            "silence_logs": 50,
+        },
+    )

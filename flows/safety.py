@@ -1,0 +1,175 @@
+"""Safety of the flows that drive a dome: one owner at a time, careful retries, lights off.
+
+- :func:`dome_lock` holds the one slot of Prefect's global concurrency limit ``dome`` while a
+  flow run talks to the dome; a second run waits for it, up to ``timeout_s``, then fails with
+  :class:`DomeBusyError` naming the runs that hold the dome.
+- :func:`retry_transient` is the ``retry_condition_fn`` of the hardware tasks: it allows a retry
+  only for :class:`dome.errors.DomeConnectionError` (timeouts, a port that went away, a firmware
+  reset) — never for bad data, a refused command or a broken session folder.
+- :func:`switch_dome_off` is the ``on_failure`` / ``on_crashed`` hook of the capture flows: it
+  switches every LED off through the driver the run registered with :func:`holding_dome` (the
+  port is locked while a driver has it open), or else reopens the port named in the run's
+  ``port`` parameter. A hard kill skips hooks; the firmware's watchdog covers that case.
+
+Examples
+--------
+>>> from prefect.states import Failed
+>>> from dome.errors import DomeTimeoutError, DomeCommandError
+>>> retry_transient(None, None, Failed(data=DomeTimeoutError("no reply to ON 3")))
+True
+>>> retry_transient(None, None, Failed(data=DomeCommandError(20, "led 49 out of range")))
+False
+>>> retry_transient(None, None, Failed(data=ValueError("bad frame")))
+False
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+from dome.errors import DomeConnectionError, DomeError
+from flows.runtime import DOME_LIMIT, ensure_dome_limit
+
+__all__ = [
+    "DomeBusyError",
+    "TRANSIENT_ERRORS",
+    "dome_lock",
+    "holding_dome",
+    "retry_transient",
+    "switch_dome_off",
+]
+
+#: Exceptions worth retrying: the same command may succeed a moment later.
+TRANSIENT_ERRORS: tuple[type[BaseException], ...] = (DomeConnectionError,)
+
+#: Seconds a lease on the dome survives without renewal (a killed process frees the dome then).
+LEASE_S = 60.0
+
+_log = logging.getLogger("rtiflow.safety")
+
+#: Drivers open in this process, by port: what the hooks switch off first.
+_OPEN_DOMES: dict[str, Any] = {}
+_OPEN_LOCK = threading.Lock()
+
+
+class DomeBusyError(DomeError):
+    """Another flow run owns the dome and did not release it in time."""
+
+
+def retry_transient(task: Any, task_run: Any, state: Any) -> bool:
+    """``retry_condition_fn``: retry only when the task failed with a transient dome error."""
+    try:
+        error = state.result(raise_on_failure=False)
+    except Exception:  # noqa: BLE001 - a result that cannot be read is no transient error
+        error = getattr(state, "data", None)
+    return isinstance(error, TRANSIENT_ERRORS)
+
+
+@contextlib.contextmanager
+def dome_lock(*, timeout_s: float | None = None, name: str = DOME_LIMIT) -> Iterator[None]:
+    """Hold the dome's concurrency slot for the block; wait at most ``timeout_s`` for it.
+
+    Parameters
+    ----------
+    timeout_s : float, optional
+        Seconds to wait for another run to release the dome; None waits as long as it takes.
+    name : str
+        Name of the global concurrency limit (one slot).
+
+    Raises
+    ------
+    DomeBusyError
+        The slot did not free up within ``timeout_s``.
+    """
+    if timeout_s is not None and timeout_s < 0:
+        raise ValueError(f"timeout_s must be >= 0 or None, got {timeout_s}")
+    from prefect.concurrency.sync import concurrency
+
+    ensure_dome_limit(name)
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(
+                concurrency(
+                    name, occupy=1, timeout_seconds=timeout_s, strict=True, lease_duration=LEASE_S
+                )
+            )
+        except TimeoutError:
+            holders = _running_dome_runs()
+            who = f" (held by {', '.join(holders)})" if holders else ""
+            raise DomeBusyError(
+                f"the dome is in use by another run{who}; waited {timeout_s:g} s — "
+                "try again when it has finished"
+            ) from None
+        yield
+
+
+def _running_dome_runs() -> list[str]:
+    """Names of the other running flow runs (best effort, for the busy message)."""
+    try:
+        from prefect.client.orchestration import get_client
+        from prefect.client.schemas.filters import (
+            FlowRunFilter,
+            FlowRunFilterState,
+            FlowRunFilterStateType,
+        )
+        from prefect.client.schemas.objects import StateType
+        from prefect.context import FlowRunContext
+
+        ctx = FlowRunContext.get()
+        own = ctx.flow_run.id if ctx and ctx.flow_run else None
+        running = FlowRunFilter(
+            state=FlowRunFilterState(type=FlowRunFilterStateType(any_=[StateType.RUNNING]))
+        )
+        with get_client(sync_client=True) as client:
+            runs = client.read_flow_runs(flow_run_filter=running, limit=10)
+        return [f"flow run {run.name!r}" for run in runs if run.id != own]
+    except Exception:  # noqa: BLE001 - the message is a courtesy
+        return []
+
+
+@contextlib.contextmanager
+def holding_dome(dome: Any, port: str) -> Iterator[Any]:
+    """Register the open driver ``dome`` of ``port`` for the block, so that hooks can reach it."""
+    with _OPEN_LOCK:
+        _OPEN_DOMES[str(port)] = dome
+    try:
+        yield dome
+    finally:
+        with _OPEN_LOCK:
+            if _OPEN_DOMES.get(str(port)) is dome:
+                del _OPEN_DOMES[str(port)]
+
+
+def switch_dome_off(flow: Any, flow_run: Any, state: Any) -> None:
+    """``on_failure`` / ``on_crashed`` hook: switch all LEDs of the run's dome off.
+
+    The port comes from the flow run's ``port`` parameter; runs without one (simulated domes
+    that are gone with their process) are skipped. The hook never raises: it logs what it could
+    not do.
+    """
+    parameters = getattr(flow_run, "parameters", None) or {}
+    port = parameters.get("port")
+    if not port:
+        return
+    with _OPEN_LOCK:
+        dome = _OPEN_DOMES.get(str(port))
+    try:
+        if dome is not None:
+            dome.all_off()
+        else:
+            from dome.driver import Dome
+
+            with Dome.open(port) as reopened:
+                reopened.all_off()
+        _log.warning("dome on %s switched off after the run ended %s", port, _state_name(state))
+    except Exception as exc:  # noqa: BLE001 - a hook must not mask the run's own error
+        _log.error("could not switch the dome on %s off: %s", port, exc)
+
+
+def _state_name(state: Any) -> str:
+    name = getattr(state, "name", None) or "badly"
+    return name.lower()

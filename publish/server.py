@@ -1,0 +1,305 @@
+"""A local preview server for a published site.
+
+:func:`serve_site` runs an HTTP server on 127.0.0.1 (never another interface) in a background
+thread and yields its base URL. It serves only files inside the site folder:
+
+- ``..`` segments (raw or percent-encoded), backslashes, NUL bytes and hidden names (a segment
+  starting with ``.``, such as publish's temporary folders) are refused;
+- the path is resolved with symlinks followed and must stay inside the site folder, so the
+  per-object symlinks publish maintains work while a symlink pointing outside is refused;
+- folders answer with their ``index.html`` (a folder URL without its trailing slash is
+  redirected), never with a listing.
+
+``GET`` and ``HEAD`` are answered with the right ``Content-Type``, ``Accept-Ranges: bytes`` and
+single-range requests (``206`` with ``Content-Range``; ``416`` with ``Content-Range: bytes */size``
+when unsatisfiable; a multi-range request gets the whole file, as RFC 9110 allows).
+
+Examples
+--------
+>>> import tempfile, urllib.request
+>>> from pathlib import Path
+>>> site = Path(tempfile.mkdtemp())
+>>> _ = (site / "hello.txt").write_text("hello")
+>>> with serve_site(site) as (server, url):
+...     with urllib.request.urlopen(url + "hello.txt") as reply:
+...         reply.status, reply.headers["Content-Type"], reply.read()
+(200, 'text/plain; charset=utf-8', b'hello')
+"""
+
+from __future__ import annotations
+
+import contextlib
+import email.utils
+import http.server
+import logging
+import os
+import re
+import threading
+import urllib.parse
+from collections.abc import Iterator
+from pathlib import Path
+
+from publish.errors import SiteError
+
+__all__ = ["serve_site", "make_server", "SiteRequestHandler", "content_type"]
+
+LOG = logging.getLogger("publish.server")
+
+#: Content types by file suffix; text types carry their charset.
+CONTENT_TYPES = {
+    ".html": "text/html; charset=utf-8",
+    ".htm": "text/html; charset=utf-8",
+    ".js": "text/javascript; charset=utf-8",
+    ".mjs": "text/javascript; charset=utf-8",
+    ".css": "text/css; charset=utf-8",
+    ".json": "application/json",
+    ".jpg": "image/jpeg",
+    ".jpeg": "image/jpeg",
+    ".png": "image/png",
+    ".webp": "image/webp",
+    ".svg": "image/svg+xml",
+    ".ico": "image/x-icon",
+    ".dzi": "application/xml",
+    ".xml": "application/xml",
+    ".txt": "text/plain; charset=utf-8",
+    ".md": "text/markdown; charset=utf-8",
+    ".tzi": "application/json",
+    ".tzb": "application/octet-stream",
+    ".bin": "application/octet-stream",
+}
+
+_RANGE = re.compile(r"^\s*bytes\s*=\s*(\d*)\s*-\s*(\d*)\s*$", re.IGNORECASE)
+_CHUNK = 1 << 16
+
+
+def content_type(path) -> str:
+    """Return the ``Content-Type`` for a file name.
+
+    Examples
+    --------
+    >>> content_type("viewer.js"), content_type("plane_0.DZI"), content_type("x.bin2")
+    ('text/javascript; charset=utf-8', 'application/xml', 'application/octet-stream')
+    """
+    return CONTENT_TYPES.get(Path(str(path)).suffix.lower(), "application/octet-stream")
+
+
+def parse_range(header: str | None, size: int):
+    """Interpret a ``Range`` header for a file of ``size`` bytes.
+
+    Returns
+    -------
+    None
+        Serve the whole file (no header, a header we ignore such as multi-range or bad syntax).
+    (start, end)
+        Inclusive byte range to send with ``206``.
+    "unsatisfiable"
+        Answer ``416``.
+
+    Examples
+    --------
+    >>> parse_range("bytes=0-9", 100), parse_range("bytes=90-", 100), parse_range("bytes=-5", 100)
+    ((0, 9), (90, 99), (95, 99))
+    >>> parse_range("bytes=100-", 100), parse_range("bytes=0-1,5-6", 100), parse_range(None, 100)
+    ('unsatisfiable', None, None)
+    """
+    if not header:
+        return None
+    match = _RANGE.match(header)
+    if match is None:
+        return None  # multi-range or malformed: ignoring Range is always allowed
+    first, last = match.groups()
+    if not first and not last:
+        return None
+    if not first:  # suffix range: the last N bytes
+        length = int(last)
+        if length == 0 or size == 0:
+            return "unsatisfiable"
+        return (max(0, size - length), size - 1)
+    start = int(first)
+    end = int(last) if last else size - 1
+    if last and end < start:
+        return None  # invalid range-spec: ignore the header
+    if start >= size:
+        return "unsatisfiable"
+    return (start, min(end, size - 1))
+
+
+class SiteRequestHandler(http.server.BaseHTTPRequestHandler):
+    """Answers ``GET``/``HEAD`` for files inside ``server.site_root``."""
+
+    server_version = "rtiflow-serve"
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, format, *args):  # noqa: A002 - the base class's signature
+        LOG.debug("%s %s", self.address_string(), format % args)
+
+    # ------------------------------------------------------------------ resolving paths
+    def _resolve(self) -> tuple[Path | None, int, str]:
+        """Return (file, status, message); file is None when status is an error or redirect."""
+        raw = self.path
+        if raw.startswith(("http://", "https://")):
+            raw = urllib.parse.urlsplit(raw).path or "/"
+        if not raw.startswith("/"):
+            return None, 400, "request target must be a path"
+        path_part = raw.split("?", 1)[0].split("#", 1)[0]
+        try:
+            decoded = urllib.parse.unquote(path_part, errors="strict")
+        except UnicodeDecodeError:
+            return None, 400, "path is not valid UTF-8"
+        if "\x00" in decoded or "\\" in decoded:
+            return None, 400, "bad character in path"
+        segments = [s for s in decoded.split("/") if s]
+        for segment in segments + [s for s in path_part.split("/") if s]:
+            if segment in (".", ".."):
+                return None, 403, "path traversal refused"
+            if segment.startswith("."):
+                return None, 404, "not found"
+        root = self.server.site_root
+        candidate = root.joinpath(*segments)
+        try:
+            resolved = candidate.resolve(strict=False)
+        except (OSError, RuntimeError):
+            return None, 404, "not found"
+        if resolved != root and not resolved.is_relative_to(root):
+            return None, 403, "outside the site"
+        if resolved.is_dir():
+            if not decoded.endswith("/"):
+                return None, 301, raw.split("?", 1)[0] + "/"
+            resolved = resolved / "index.html"
+            if not resolved.resolve().is_relative_to(root):
+                return None, 403, "outside the site"
+        if not resolved.is_file():
+            return None, 404, "not found"
+        return resolved, 200, ""
+
+    def _error(self, status: int, message: str, *, head: bool, extra: dict | None = None) -> None:
+        body = f"{status} {message}\n".encode()
+        self.send_response(status)
+        self.send_header("Content-Type", "text/plain; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("X-Content-Type-Options", "nosniff")
+        for key, value in (extra or {}).items():
+            self.send_header(key, value)
+        self.end_headers()
+        if not head:
+            self.wfile.write(body)
+
+    def _serve(self, *, head: bool) -> None:
+        file, status, message = self._resolve()
+        if status == 301:
+            self.send_response(301)
+            self.send_header("Location", message)
+            self.send_header("Content-Length", "0")
+            self.end_headers()
+            return
+        if file is None:
+            self._error(status, message, head=head)
+            return
+        try:
+            handle = open(file, "rb")
+        except OSError:
+            self._error(404, "not found", head=head)
+            return
+        with handle:
+            stat = os.fstat(handle.fileno())
+            size = stat.st_size
+            wanted = parse_range(self.headers.get("Range"), size)
+            if wanted == "unsatisfiable":
+                self._error(416, "range not satisfiable", head=head, extra={"Content-Range": f"bytes */{size}"})
+                return
+            start, end = (0, size - 1) if wanted is None else wanted
+            length = max(0, end - start + 1)
+            self.send_response(200 if wanted is None else 206)
+            self.send_header("Content-Type", content_type(file))
+            self.send_header("Content-Length", str(length))
+            self.send_header("Accept-Ranges", "bytes")
+            self.send_header("Last-Modified", email.utils.formatdate(stat.st_mtime, usegmt=True))
+            self.send_header("Cache-Control", "no-cache")
+            self.send_header("X-Content-Type-Options", "nosniff")
+            if wanted is not None:
+                self.send_header("Content-Range", f"bytes {start}-{end}/{size}")
+            self.end_headers()
+            if head:
+                return
+            handle.seek(start)
+            left = length
+            while left > 0:
+                chunk = handle.read(min(_CHUNK, left))
+                if not chunk:
+                    break
+                self.wfile.write(chunk)
+                left -= len(chunk)
+
+    def do_GET(self):  # noqa: N802 - http.server's naming
+        self._serve(head=False)
+
+    def do_HEAD(self):  # noqa: N802
+        self._serve(head=True)
+
+
+class _SiteServer(http.server.ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, site_root: Path, port: int):
+        self.site_root = site_root
+        super().__init__(("127.0.0.1", port), SiteRequestHandler)
+
+    def handle_error(self, request, client_address):  # a client hanging up is not an error
+        LOG.debug("request from %s failed", client_address, exc_info=True)
+
+
+def make_server(site_dir, *, port: int = 0) -> http.server.ThreadingHTTPServer:
+    """Return a server for ``site_dir`` bound to ``127.0.0.1:port`` (0: any free port), not started.
+
+    Raises
+    ------
+    ValueError
+        If ``port`` is not an integer in 0..65535.
+    SiteError
+        If ``site_dir`` is not a folder, or the port cannot be bound.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> server = make_server(tempfile.mkdtemp())
+    >>> server.server_address[0]
+    '127.0.0.1'
+    >>> server.server_close()
+    """
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ValueError(f"port must be an integer in 0..65535, got {port!r}")
+    root = Path(site_dir)
+    if not root.is_dir():
+        raise SiteError(f"{root}: not a folder")
+    try:
+        return _SiteServer(root.resolve(), port)
+    except OSError as exc:
+        raise SiteError(f"cannot listen on 127.0.0.1:{port}: {exc}") from exc
+
+
+@contextlib.contextmanager
+def serve_site(site_dir, *, port: int = 0) -> Iterator[tuple[http.server.ThreadingHTTPServer, str]]:
+    """Serve ``site_dir`` on 127.0.0.1 in a background thread while the block runs.
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site folder (or any folder of static files).
+    port : int, optional
+        TCP port; 0 picks a free one.
+
+    Yields
+    ------
+    (server, url)
+        The running server and its base URL, ``http://127.0.0.1:<port>/``.
+    """
+    server = make_server(site_dir, port=port)
+    thread = threading.Thread(target=server.serve_forever, name="rtiflow-serve", daemon=True)
+    thread.start()
+    try:
+        yield server, f"http://127.0.0.1:{server.server_address[1]}/"
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)

@@ -1,0 +1,185 @@
+// Opening a bundle: info.json, optional manifest.json and metadata.json, and the raster layout
+// (flat plane_N.jpg, or DeepZoom plane_N.dzi pyramids, reference relight-format.md §6.2).
+
+export const FETCH_TIMEOUT_MS = 30000;
+
+export class LoadError extends Error {
+  constructor(url, detail) {
+    super(`Could not load ${url}: ${detail}`);
+    this.name = "LoadError";
+    this.url = url;
+  }
+}
+
+// fetch() that rejects with a LoadError naming the URL on HTTP errors, network errors and
+// timeouts (so a missing plane never leaves the viewer waiting).
+export async function fetchChecked(url, { as = "json", timeout = FETCH_TIMEOUT_MS, optional = false } = {}) {
+  const controller = new AbortController();
+  const timer = setTimeout(() => controller.abort(), timeout);
+  let response;
+  try {
+    response = await fetch(url, { signal: controller.signal, credentials: "same-origin" });
+  } catch (err) {
+    clearTimeout(timer);
+    if (optional) return null;
+    throw new LoadError(url, controller.signal.aborted ? `no answer after ${timeout / 1000} s` : "network error");
+  }
+  try {
+    if (!response.ok) {
+      if (optional) return null;
+      throw new LoadError(url, `HTTP ${response.status}${response.statusText ? " " + response.statusText : ""}`);
+    }
+    if (as === "json") {
+      const text = await response.text();
+      try {
+        return JSON.parse(text);
+      } catch (err) {
+        if (optional) return null;
+        throw new LoadError(url, "not valid JSON");
+      }
+    }
+    if (as === "text") return await response.text();
+    return await response.blob();
+  } catch (err) {
+    if (err instanceof LoadError) throw err;
+    if (optional) return null;
+    throw new LoadError(url, controller.signal.aborted ? `no answer after ${timeout / 1000} s` : String(err));
+  } finally {
+    clearTimeout(timer);
+  }
+}
+
+// Decode an image without any colour conversion: the texels are coefficients, not colours.
+export async function loadImage(url, { timeout = FETCH_TIMEOUT_MS } = {}) {
+  const blob = await fetchChecked(url, { as: "blob", timeout });
+  const objectUrl = URL.createObjectURL(blob);
+  try {
+    const img = new Image();
+    img.decoding = "async";
+    img.src = objectUrl;
+    try {
+      await img.decode();
+    } catch (err) {
+      throw new LoadError(url, "not a decodable image");
+    }
+    return img;
+  } finally {
+    // The decoded image stays usable after the blob URL is revoked.
+    setTimeout(() => URL.revokeObjectURL(objectUrl), 0);
+  }
+}
+
+export function parseDzi(text, url) {
+  const doc = new DOMParser().parseFromString(text, "application/xml");
+  const image = doc.documentElement;
+  const size = image && image.getElementsByTagNameNS("*", "Size")[0];
+  const out = {
+    width: parseInt(size && size.getAttribute("Width"), 10),
+    height: parseInt(size && size.getAttribute("Height"), 10),
+    tileSize: parseInt(image.getAttribute("TileSize"), 10),
+    overlap: parseInt(image.getAttribute("Overlap") || "0", 10),
+    format: image.getAttribute("Format") || "jpg",
+  };
+  if (!(out.width > 0 && out.height > 0 && out.tileSize > 0 && out.overlap >= 0) || !/^[a-z0-9]+$/i.test(out.format)) {
+    throw new LoadError(url, "not a DeepZoom descriptor");
+  }
+  return out;
+}
+
+// OpenLIME's level count ⌈log₂(max(W,H)/T)⌉ + 1, at least 1; level ℓ is W >> (L−1−ℓ).
+export function deepzoomLevels(width, height, tileSize) {
+  let k = 0;
+  while (Math.max(width, height) > tileSize * 2 ** k) k++;
+  const levels = [];
+  for (let level = 0; level <= k; level++) {
+    const shift = k - level;
+    const w = Math.max(1, Math.floor(width / 2 ** shift)), h = Math.max(1, Math.floor(height / 2 ** shift));
+    levels.push({ w, h, cols: Math.ceil(w / tileSize), rows: Math.ceil(h / tileSize), factor: 2 ** shift });
+  }
+  return levels;
+}
+
+// A raster layout: every raster (plane_0 … plane_{J−1}, normals) shares its tile geometry.
+export function makeLayout(kind, width, height, dzi, rasterFiles) {
+  if (kind === "image") {
+    return {
+      kind, width, height, overlap: 0, tileSize: Math.max(width, height),
+      levels: [{ w: width, h: height, cols: 1, rows: 1, factor: 1 }],
+      tileUrl: (base, raster) => base + rasterFiles[raster],
+      tileBox: () => ({ x0: 0, y0: 0, x1: width, y1: height, cx0: 0, cy0: 0, cx1: width, cy1: height }),
+    };
+  }
+  const levels = deepzoomLevels(width, height, dzi.tileSize);
+  const T = dzi.tileSize, o = dzi.overlap;
+  return {
+    kind, width, height, overlap: o, tileSize: T, levels,
+    tileUrl: (base, raster, level, col, row) =>
+      `${base}${rasterFiles[raster].replace(/\.dzi$/, "")}_files/${level}/${col}_${row}.${dzi.format}`,
+    // Level pixels the tile image holds (x0..x1, with overlap) and the part it owns (cx0..cx1).
+    tileBox: (level, col, row) => {
+      const { w, h } = levels[level];
+      const cx0 = col * T, cy0 = row * T, cx1 = Math.min(w, cx0 + T), cy1 = Math.min(h, cy0 + T);
+      return {
+        x0: Math.max(0, cx0 - o), y0: Math.max(0, cy0 - o), x1: Math.min(w, cx1 + o), y1: Math.min(h, cy1 + o),
+        cx0, cy0, cx1, cy1,
+      };
+    },
+  };
+}
+
+function versionedBase(manifest) {
+  // A published object folder is a symlink to _versions/<id>/<version>/. Loading every file
+  // from that version's own folder keeps one page on one version even if a newer one is
+  // published while it loads (reference: docs/viewer.md, "Atomic publication").
+  if (!manifest || typeof manifest.object !== "string" || typeof manifest.version !== "string") return null;
+  if (!/^[A-Za-z0-9][A-Za-z0-9._-]*$/.test(manifest.object) || !/^v[0-9]+$/.test(manifest.version)) return null;
+  if (location.pathname.includes("/_versions/")) return null;
+  return `../_versions/${manifest.object}/${manifest.version}/`;
+}
+
+function sameOrigin(base) {
+  const url = new URL(base, location.href);
+  if (url.origin !== location.origin) throw new LoadError(base, "bundles are only read from this site");
+  return url.href.endsWith("/") ? url.href : url.href + "/";
+}
+
+// Open the bundle at base (a folder URL). Returns {base, info, manifest, metadata, layout, rasters}.
+export async function openBundle(baseUrl) {
+  let base = sameOrigin(baseUrl);
+  let manifest = await fetchChecked(base + "manifest.json", { optional: true });
+  const pinned = versionedBase(manifest);
+  if (pinned) {
+    const pinnedBase = new URL(pinned, base).href;
+    const again = await fetchChecked(pinnedBase + "manifest.json", { optional: true });
+    if (again && again.version === manifest.version) {
+      base = pinnedBase;
+      manifest = again;
+    }
+  }
+  const info = await fetchChecked(base + "info.json");
+  if (!info || typeof info !== "object") throw new LoadError(base + "info.json", "not a bundle description");
+  const metadata = await fetchChecked(base + "metadata.json", { optional: true });
+  const nplanes = info.colorspace === "mycc" && Array.isArray(info.yccplanes)
+    ? info.yccplanes.reduce((a, b) => a + b, 0) : info.nplanes;
+  const njpegs = Math.ceil(nplanes / 3);
+  let kind = manifest && (manifest.layout === "deepzoom" || manifest.layout === "image") ? manifest.layout : null;
+  let dzi = null;
+  if (kind !== "image") {
+    const text = await fetchChecked(base + "plane_0.dzi", { as: "text", optional: kind !== "deepzoom" });
+    if (text !== null) {
+      dzi = parseDzi(text, base + "plane_0.dzi");
+      kind = "deepzoom";
+    } else {
+      kind = "image";
+    }
+  }
+  const ext = kind === "image" ? ".jpg" : ".dzi";
+  const rasters = {};
+  for (let j = 0; j < njpegs; j++) rasters[`plane_${j}`] = `plane_${j}${ext}`;
+  const normalsName = manifest && typeof manifest.normals === "string" ? manifest.normals : null;
+  if (normalsName && /^normals\.(jpg|png|dzi)$/.test(normalsName) && (kind === "deepzoom") === normalsName.endsWith(".dzi")) {
+    rasters.normals = normalsName;
+  }
+  const layout = makeLayout(kind, info.width, info.height, dzi, rasters);
+  return { base, info, manifest, metadata, layout, rasters, njpegs };
+}

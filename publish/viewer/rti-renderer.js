@@ -1,0 +1,289 @@
+// WebGL 2 renderer and tile store.
+//
+// Every tile (the whole image for a flat bundle) is one TEXTURE_2D_ARRAY whose layer j is plane
+// image j (three coefficient planes in R, G, B) and, when the bundle has one, a last layer for
+// the normals image. Images are uploaded with UNPACK_COLORSPACE_CONVERSION_WEBGL = NONE and no
+// premultiplication: they hold coefficients, so no colour management may touch them. The
+// fragment shader evaluates   rgb = base + Σ_p ((t_p − bias_p)·scale_p)·W_p   (rti-weights.js).
+
+import { loadImage } from "./rti-layout.js";
+
+const VERTEX = `#version 300 es
+uniform vec4 u_rect;   // x0, y0, x1, y1 in device pixels, origin top-left
+uniform vec4 u_uv;     // u0, v0, u1, v1
+uniform vec2 u_canvas; // drawing buffer size
+out vec2 v_uv;
+void main() {
+  vec2 corner = vec2(float(gl_VertexID & 1), float((gl_VertexID >> 1) & 1));
+  vec2 px = mix(u_rect.xy, u_rect.zw, corner);
+  v_uv = mix(u_uv.xy, u_uv.zw, corner);
+  gl_Position = vec4(px.x / u_canvas.x * 2.0 - 1.0, 1.0 - px.y / u_canvas.y * 2.0, 0.0, 1.0);
+}`;
+
+function fragmentSource(njpegs) {
+  return `#version 300 es
+precision highp float;
+precision highp sampler2DArray;
+#define NJ ${njpegs}
+uniform sampler2DArray u_tex;
+uniform vec3 u_base;
+uniform vec3 u_w[3 * NJ];
+uniform vec3 u_scale[NJ];
+uniform vec3 u_bias[NJ];
+uniform int u_mode;   // 0: relight, 1: relight lrgb, 2: show one layer as it is
+uniform float u_layer;
+in vec2 v_uv;
+out vec4 o_color;
+void main() {
+  if (u_mode == 2) {
+    o_color = vec4(texture(u_tex, vec3(v_uv, u_layer)).rgb, 1.0);
+    return;
+  }
+  vec3 acc = u_base;
+  for (int j = 0; j < NJ; j++) {
+    vec3 c = (texture(u_tex, vec3(v_uv, float(j))).rgb - u_bias[j]) * u_scale[j];
+    acc += c.x * u_w[3 * j] + c.y * u_w[3 * j + 1] + c.z * u_w[3 * j + 2];
+  }
+  if (u_mode == 1) acc *= texture(u_tex, vec3(v_uv, 0.0)).rgb;
+  o_color = vec4(clamp(acc, 0.0, 1.0), 1.0);
+}`;
+}
+
+function compile(gl, type, source) {
+  const shader = gl.createShader(type);
+  gl.shaderSource(shader, source);
+  gl.compileShader(shader);
+  if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) {
+    throw new Error(`shader does not compile: ${gl.getShaderInfoLog(shader)}`);
+  }
+  return shader;
+}
+
+export class Renderer {
+  constructor(canvas, model, layerCount) {
+    const gl = canvas.getContext("webgl2", {
+      alpha: false, antialias: false, depth: false, stencil: false,
+      premultipliedAlpha: false, preserveDrawingBuffer: true,
+    });
+    if (!gl) throw new Error("This viewer needs WebGL 2, which this browser does not provide.");
+    this.gl = gl;
+    this.canvas = canvas;
+    this.model = model;
+    this.layerCount = layerCount;
+    const program = gl.createProgram();
+    gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, VERTEX));
+    gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, fragmentSource(model.njpegs)));
+    gl.linkProgram(program);
+    if (!gl.getProgramParameter(program, gl.LINK_STATUS)) {
+      throw new Error(`shader does not link: ${gl.getProgramInfoLog(program)}`);
+    }
+    this.program = program;
+    const names = ["u_rect", "u_uv", "u_canvas", "u_tex", "u_base", "u_w", "u_scale", "u_bias", "u_mode", "u_layer"];
+    this.loc = Object.fromEntries(names.map((n) => [n, gl.getUniformLocation(program, n)]));
+    gl.useProgram(program);
+    gl.uniform1i(this.loc.u_tex, 0);
+    gl.uniform3fv(this.loc.u_scale, model.scale);
+    gl.uniform3fv(this.loc.u_bias, model.bias);
+    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.disable(gl.BLEND);
+    this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
+  }
+
+  setLight(uniforms) {
+    const gl = this.gl;
+    gl.useProgram(this.program);
+    gl.uniform3fv(this.loc.u_base, uniforms.base);
+    gl.uniform3fv(this.loc.u_w, uniforms.w);
+  }
+
+  createTexture(width, height) {
+    const gl = this.gl;
+    if (width > this.maxTextureSize || height > this.maxTextureSize) {
+      throw new Error(`a ${width}×${height} image exceeds this GPU's texture limit (${this.maxTextureSize} px); publish it with tiles`);
+    }
+    const tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    const levels = Math.floor(Math.log2(Math.max(width, height))) + 1;
+    gl.texStorage3D(gl.TEXTURE_2D_ARRAY, levels, gl.RGB8, width, height, this.layerCount);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MIN_FILTER, gl.LINEAR_MIPMAP_LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+    return tex;
+  }
+
+  upload(tex, layer, image) {
+    const gl = this.gl;
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, layer, image.naturalWidth, image.naturalHeight, 1,
+      gl.RGB, gl.UNSIGNED_BYTE, image);
+  }
+
+  finish(tex) {
+    const gl = this.gl;
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    gl.generateMipmap(gl.TEXTURE_2D_ARRAY);
+  }
+
+  deleteTexture(tex) {
+    this.gl.deleteTexture(tex);
+  }
+
+  begin() {
+    const gl = this.gl;
+    gl.viewport(0, 0, gl.drawingBufferWidth, gl.drawingBufferHeight);
+    gl.clearColor(0.102, 0.106, 0.114, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT);
+    gl.useProgram(this.program);
+    gl.uniform2f(this.loc.u_canvas, gl.drawingBufferWidth, gl.drawingBufferHeight);
+  }
+
+  // mode: "light" | "normals" | "layer:<n>"
+  draw(tex, rect, uv, mode) {
+    const gl = this.gl;
+    gl.activeTexture(gl.TEXTURE0);
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    gl.uniform4f(this.loc.u_rect, rect[0], rect[1], rect[2], rect[3]);
+    gl.uniform4f(this.loc.u_uv, uv[0], uv[1], uv[2], uv[3]);
+    if (mode === "light") {
+      gl.uniform1i(this.loc.u_mode, this.model.lrgb ? 1 : 0);
+    } else {
+      gl.uniform1i(this.loc.u_mode, 2);
+      gl.uniform1f(this.loc.u_layer, mode === "normals" ? this.layerCount - 1 : Number(mode.slice(6)));
+    }
+    gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
+  }
+}
+
+// Loads tiles on request, uploads them, keeps at most maxTiles textures (least recently used
+// ones are dropped), and reports arrivals and failures through callbacks.
+export class TileStore {
+  constructor(renderer, layout, base, rasters, { onTile, onError, maxTiles = 160, concurrency = 4 } = {}) {
+    this.renderer = renderer;
+    this.layout = layout;
+    this.base = base;
+    this.planeRasters = Object.keys(rasters).filter((r) => r.startsWith("plane_"));
+    this.hasNormals = "normals" in rasters;
+    this.onTile = onTile;
+    this.onError = onError;
+    this.maxTiles = maxTiles;
+    this.concurrency = concurrency;
+    this.tiles = new Map();
+    this.queue = [];
+    this.active = 0;
+    this.clock = 0;
+    this.requested = 0;
+  }
+
+  key(level, col, row) {
+    return `${level}/${col}/${row}`;
+  }
+
+  get(level, col, row) {
+    return this.tiles.get(this.key(level, col, row));
+  }
+
+  // Make sure these tiles (in priority order) are loaded; drop queued work for others.
+  want(list, { normals = false } = {}) {
+    const now = ++this.clock;
+    const wanted = new Set();
+    for (const [level, col, row] of list) {
+      const key = this.key(level, col, row);
+      wanted.add(key);
+      let tile = this.tiles.get(key);
+      if (!tile) {
+        tile = { key, level, col, row, box: this.layout.tileBox(level, col, row), tex: null,
+          loaded: new Set(), pending: new Set(), ready: false, normalsReady: false, failed: false };
+        this.tiles.set(key, tile);
+      }
+      tile.used = now;
+      const rasters = normals && this.hasNormals ? [...this.planeRasters, "normals"] : this.planeRasters;
+      for (const raster of rasters) {
+        if (!tile.loaded.has(raster) && !tile.pending.has(raster) && !tile.failed) {
+          tile.pending.add(raster);
+          this.queue.push({ tile, raster });
+        }
+      }
+    }
+    // Queued (not started) jobs for tiles no longer wanted are dropped.
+    this.queue = this.queue.filter((job) => {
+      if (wanted.has(job.tile.key)) return true;
+      job.tile.pending.delete(job.raster);
+      return false;
+    });
+    this.queue.sort((a, b) => (b.tile.used - a.tile.used));
+    this.pump();
+    this.evict(wanted);
+  }
+
+  pump() {
+    while (this.active < this.concurrency * (this.planeRasters.length + 1) && this.queue.length) {
+      const job = this.queue.shift();
+      this.active++;
+      this.load(job).finally(() => {
+        this.active--;
+        this.pump();
+      });
+    }
+  }
+
+  async load({ tile, raster }) {
+    const url = this.layout.tileUrl(this.base, this.layout.kind === "image" ? raster : raster, tile.level, tile.col, tile.row);
+    this.requested++;
+    let image;
+    try {
+      image = await loadImage(url);
+    } catch (err) {
+      tile.pending.delete(raster);
+      tile.failed = true;
+      this.onError(err);
+      return;
+    }
+    tile.pending.delete(raster);
+    if (!this.tiles.has(tile.key)) return; // evicted meanwhile
+    const { x0, y0, x1, y1 } = tile.box;
+    if (image.naturalWidth !== x1 - x0 || image.naturalHeight !== y1 - y0) {
+      tile.failed = true;
+      this.onError(new Error(`${url} is ${image.naturalWidth}×${image.naturalHeight} pixels, expected ${x1 - x0}×${y1 - y0}`));
+      return;
+    }
+    try {
+      if (!tile.tex) tile.tex = this.renderer.createTexture(x1 - x0, y1 - y0);
+      const layer = raster === "normals" ? this.renderer.layerCount - 1 : Number(raster.slice(6));
+      this.renderer.upload(tile.tex, layer, image);
+    } catch (err) {
+      tile.failed = true;
+      this.onError(err);
+      return;
+    }
+    tile.loaded.add(raster);
+    const planesDone = this.planeRasters.every((r) => tile.loaded.has(r));
+    const becameReady = planesDone && (!tile.ready || raster === "normals");
+    if (becameReady) {
+      this.renderer.finish(tile.tex);
+      tile.ready = true;
+      tile.normalsReady = tile.loaded.has("normals");
+    }
+    this.onTile(tile, raster);
+  }
+
+  evict(wanted) {
+    if (this.tiles.size <= this.maxTiles) return;
+    const old = [...this.tiles.values()].filter((t) => !wanted.has(t.key) && t.pending.size === 0)
+      .sort((a, b) => a.used - b.used);
+    for (const tile of old.slice(0, this.tiles.size - this.maxTiles)) {
+      if (tile.tex) this.renderer.deleteTexture(tile.tex);
+      this.tiles.delete(tile.key);
+    }
+  }
+
+  loadedPlanes() {
+    let n = 0;
+    for (const tile of this.tiles.values()) n += [...tile.loaded].filter((r) => r !== "normals").length;
+    return n;
+  }
+}

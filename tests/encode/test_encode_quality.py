@@ -1,0 +1,131 @@
+"""PSNR, SSIM and the per-light evaluation of a bundle."""
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+
+from encode.errors import InputError
+from encode.quality import evaluate_bundle, psnr, ssim
+from encode.render import render, to_uint8
+
+
+def _load_builders():
+    name = "encode_bundle_builders"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+builders = _load_builders()
+
+
+def test_psnr_known_values():
+    a = np.zeros((10, 10, 3))
+    assert psnr(a, a + 1) == pytest.approx(20 * math.log10(255))
+    assert psnr(a, a + 10, peak=1.0) == pytest.approx(-20.0)
+    assert psnr(a, a) == math.inf
+    with pytest.raises(ValueError, match="same shape"):
+        psnr(a, a[:5])
+
+
+def test_ssim_of_constant_images_is_the_luminance_term():
+    a, b = 80.0, 120.0
+    c1 = (0.01 * 255) ** 2
+    expected = (2 * a * b + c1) / (a * a + b * b + c1)
+    value = ssim(np.full((30, 30, 3), a), np.full((30, 30, 3), b))
+    assert value == pytest.approx(expected, rel=1e-9)
+
+
+def _reference_ssim(x, y, peak=255.0):
+    """SSIM written independently with scipy's Gaussian filter (11-tap window, sigma 1.5)."""
+    out = []
+    for c in range(x.shape[2]):
+        a, b = x[..., c], y[..., c]
+
+        def f(v):
+            return gaussian_filter(v, 1.5, truncate=5 / 1.5, mode="reflect")
+
+        mu_a, mu_b = f(a), f(b)
+        saa = f(a * a) - mu_a**2
+        sbb = f(b * b) - mu_b**2
+        sab = f(a * b) - mu_a * mu_b
+        c1, c2 = (0.01 * peak) ** 2, (0.03 * peak) ** 2
+        m = ((2 * mu_a * mu_b + c1) * (2 * sab + c2)) / ((mu_a**2 + mu_b**2 + c1) * (saa + sbb + c2))
+        out.append(m[5:-5, 5:-5].mean())
+    return float(np.mean(out))
+
+
+def test_ssim_matches_an_independent_implementation():
+    rng = np.random.default_rng(0)
+    x = gaussian_filter(rng.uniform(0, 255, (48, 40, 3)), (1.0, 1.0, 0))
+    y = np.clip(x + rng.normal(0, 12, x.shape), 0, 255)
+    value = ssim(x, y)
+    assert value == pytest.approx(_reference_ssim(x, y), abs=1e-6)
+    assert 0.2 < value < 0.99
+    assert ssim(y, x) == pytest.approx(value, abs=1e-12)
+    assert ssim(x, x) == pytest.approx(1.0)
+    # worse noise, lower SSIM
+    assert ssim(x, np.clip(x + rng.normal(0, 40, x.shape), 0, 255)) < value
+
+
+def _case_images(case, lights):
+    return np.stack([to_uint8(render(case.bundle, light)).astype(np.float32) for light in lights])
+
+
+def test_evaluate_bundle_perfect_and_perturbed_images():
+    case = builders.build("ptm", "rgb", 18)
+    lights = builders.dome(6)
+    images = _case_images(case, lights)
+    images[4] = np.clip(images[4] + 20, 0, 255)
+    result = evaluate_bundle(case.bundle, images, lights, names=[f"l{i}.png" for i in range(6)], holdout=[4, 5])
+    rows = result["lights"]
+    assert [r["index"] for r in rows] == list(range(6))
+    assert rows[0]["psnr"] == math.inf and rows[0]["ssim"] == pytest.approx(1.0)
+    assert rows[4]["psnr"] < 25 and rows[4]["held_out"] and rows[4]["name"] == "l4.png"
+    assert result["worst"] == 4
+    assert result["in_sample"]["count"] == 4 and result["in_sample"]["psnr_min"] == math.inf
+    assert result["held_out"]["count"] == 2 and result["held_out"]["worst"] == 4
+    assert result["held_out"]["psnr_min"] == pytest.approx(rows[4]["psnr"])
+    assert result["bundle"]["type"] == "ptm" and result["kernel"] is None
+    assert rows[1]["light"] == pytest.approx(lights[1].tolist())
+
+
+def test_evaluate_bundle_reads_callables_and_iterables_one_at_a_time():
+    case = builders.build("rbf", "mrgb", 9)
+    lights = case.bundle.info.lights[:4]
+    images = _case_images(case, lights)
+    loaded = []
+
+    def load(i):
+        loaded.append(i)
+        return images[i]
+
+    calls = []
+    from_callable = evaluate_bundle(case.bundle, load, lights, progress=lambda d, t: calls.append((d, t)))
+    assert loaded == [0, 1, 2, 3] and calls[-1] == (4, 4)
+    from_iterable = evaluate_bundle(case.bundle, (images[i] for i in range(4)), lights)
+    assert [r["psnr"] for r in from_callable["lights"]] == [r["psnr"] for r in from_iterable["lights"]]
+    assert from_callable["held_out"] is None and from_callable["kernel"] == "sigma"
+    with pytest.raises(ValueError, match="ran out"):
+        evaluate_bundle(case.bundle, iter(images[:2]), lights)
+    adaptive = evaluate_bundle(case.bundle, images, lights, rbf_kernel="adaptive")
+    assert adaptive["in_sample"]["psnr_mean"] < from_callable["in_sample"]["psnr_mean"]
+
+
+def test_evaluate_bundle_rejects_bad_inputs():
+    case = builders.build("ptm", "rgb", 9)
+    lights = builders.dome(2)
+    with pytest.raises(InputError, match=r"b\.jpg: has shape \(4, 4, 3\)"):
+        evaluate_bundle(case.bundle, [np.zeros((40, 56, 3)), np.zeros((4, 4, 3))], lights, names=["a.jpg", "b.jpg"])
+    with pytest.raises(ValueError, match="holdout"):
+        evaluate_bundle(case.bundle, np.zeros((2, 40, 56, 3)), lights, holdout=[2])
+    with pytest.raises(ValueError, match="2 images"):
+        evaluate_bundle(case.bundle, np.zeros((3, 40, 56, 3)), lights)

@@ -1,0 +1,143 @@
+"""The safety machinery on a real Prefect server: dome lock, retry taxonomy, lights-off hooks."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+from prefect import flow, task
+
+from dome.driver import Dome
+from dome.errors import DomeCommandError, DomeTimeoutError
+from dome.simulator import Simulator
+from dome.transport import SerialTransport
+from flows.safety import (
+    DomeBusyError,
+    dome_lock,
+    holding_dome,
+    retry_transient,
+    switch_dome_off,
+)
+
+ATTEMPTS: dict[str, int] = {}
+
+
+@task(retries=3, retry_delay_seconds=0, retry_condition_fn=retry_transient)
+def flaky(kind: str, fail_times: int) -> int:
+    ATTEMPTS[kind] = ATTEMPTS.get(kind, 0) + 1
+    if ATTEMPTS[kind] <= fail_times:
+        if kind == "transient":
+            raise DomeTimeoutError("no reply to ON 3 within 0.5 s")
+        if kind == "refused":
+            raise DomeCommandError(20, "led 49 out of range 1..48", command="ON 49 255")
+        raise ValueError("frame led-003.dng is black: bad data")
+    return ATTEMPTS[kind]
+
+
+@flow
+def run_flaky(kind: str, fail_times: int) -> int:
+    return flaky(kind, fail_times)
+
+
+def test_transient_dome_errors_are_retried():
+    ATTEMPTS.clear()
+    assert run_flaky("transient", 2) == 3
+
+
+@pytest.mark.parametrize("kind", ["refused", "bad-data"])
+def test_other_errors_are_not_retried(kind):
+    ATTEMPTS.clear()
+    with pytest.raises((DomeCommandError, ValueError)):
+        run_flaky(kind, 1)
+    assert ATTEMPTS[kind] == 1
+
+
+@flow
+def hold_dome(held: threading.Event, release: threading.Event) -> str:
+    with dome_lock(timeout_s=30):
+        held.set()
+        release.wait(30)
+    return "done"
+
+
+@flow
+def want_dome(timeout_s: float) -> float:
+    with dome_lock(timeout_s=timeout_s):
+        return time.monotonic()
+
+
+def test_second_run_fails_clearly_while_the_dome_is_held():
+    held, release = threading.Event(), threading.Event()
+    holder = threading.Thread(target=hold_dome, args=(held, release))
+    holder.start()
+    try:
+        assert held.wait(30)
+        with pytest.raises(DomeBusyError, match="dome is in use by another run") as info:
+            want_dome(1.0)
+        assert "hold-dome" in str(info.value) or "held by flow run" in str(info.value)
+    finally:
+        release.set()
+        holder.join(30)
+    # free again: the next run gets it at once
+    assert want_dome(5.0) > 0
+
+
+def test_second_run_waits_for_the_dome():
+    held, release = threading.Event(), threading.Event()
+    holder = threading.Thread(target=hold_dome, args=(held, release))
+    holder.start()
+    assert held.wait(30)
+    released_at = []
+
+    def let_go():
+        time.sleep(2.0)
+        released_at.append(time.monotonic())
+        release.set()
+
+    threading.Thread(target=let_go).start()
+    got_it_at = want_dome(60.0)
+    holder.join(30)
+    assert got_it_at >= released_at[0]
+
+
+LEFT_OPEN: list[Dome] = []
+
+
+@flow(on_failure=[switch_dome_off], on_crashed=[switch_dome_off])
+def light_then_fail(port: str, led: int, register: bool) -> None:
+    if register:
+        dome = Dome.open(port)  # left open: the hook must switch it off through the driver
+        LEFT_OPEN.append(dome)
+        with holding_dome(dome, port):
+            dome.led_on(led, level=200)
+            raise ValueError("frame led-005.dng is black: bad data")
+    # someone lit an LED and let go of the port without switching it off
+    transport = SerialTransport(port)
+    transport.write(b"1 ON %d 200\n" % led)
+    assert transport.read_line(b"\n", timeout=2.0).startswith(b"1 OK")
+    transport.close()
+    raise ValueError("frame led-005.dng is black: bad data")
+
+
+@pytest.mark.parametrize("register", [True, False], ids=["driver-open", "port-reopened"])
+def test_failure_hook_switches_the_dome_off(register):
+    simulator = Simulator(leds=16)
+    simulator.start()
+    try:
+        with pytest.raises(ValueError, match="bad data"):
+            light_then_fail(simulator.path, 5, register)
+        assert simulator.firmware.lit == {}
+        assert simulator.firmware.trips == 0  # the hook did it, not the firmware's watchdog
+    finally:
+        for dome in LEFT_OPEN:
+            dome.close()
+        LEFT_OPEN.clear()
+        simulator.stop()
+
+
+def test_hook_without_a_port_does_nothing():
+    class Run:
+        parameters = {"captures": "x"}
+
+    switch_dome_off(None, Run(), None)  # no port: nothing to open, nothing raised
