@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.errors import CalibrationError
+from calib.errors import CalibrationFileError
 
 _NUMBER = r"[-+]?(?:\d+(?:[.,]\d*)?|[.,]\d+)(?:[eE][-+]?\d+)?"
 _LINE = re.compile(rf"^(?P<name>.*?\S)\s+(?P<x>{_NUMBER})\s+(?P<y>{_NUMBER})\s+(?P<z>{_NUMBER})\s*$")
@@ -43,7 +43,7 @@ _LINE = re.compile(rf"^(?P<name>.*?\S)\s+(?P<x>{_NUMBER})\s+(?P<y>{_NUMBER})\s+(
 MIN_NORM = 1e-6
 
 
-class LpFormatError(CalibrationError):
+class LpFormatError(CalibrationFileError):
     """An ``.lp`` file that cannot be read: the message names the file, the line and the problem."""
 
 

@@ -241,16 +241,15 @@ class Dome:
         if self._reopen is None:
             raise DomeDisconnectedError(f"dome on {self.port} is gone and cannot be reopened")
         deadline = time.monotonic() + timeout
-        self._transport.close()
         while True:
+            self._transport.close()
             try:
                 self._transport = self._reopen()
-                break
-            except DomePortError as exc:
+                return self._resync(max(0.5, deadline - time.monotonic()))
+            except (DomePortError, DomeDisconnectedError) as exc:
                 if time.monotonic() >= deadline:
                     raise DomeDisconnectedError(f"{exc}; gave up after {timeout:g} s") from exc
                 time.sleep(0.1)
-        return self._resync(max(0.5, deadline - time.monotonic()))
 
     def recover(self, *, timeout: float = 10.0) -> DomeInfo:
         """Bring the link back after a connection error: handshake (reopening if needed)."""

@@ -32,10 +32,12 @@ is seen by the camera ray (see :func:`highlight_truth`).
 Materials
 ---------
 Plane and relief: Lambertian with albedo (relief colours vary; white patch albedo 0.9), optional
-mild Blinn-Phong specular on the relief; no cast shadows. Chrome: a mirror (reflectance 0.8) of a
-dark dome, of the lit table below the horizon (a bright rim) and of the light disc (peak
+mild Blinn-Phong specular on the relief; no cast shadows on the plane. Chrome: a mirror
+(reflectance 0.8) of a dark dome, of the table below the horizon (lit, except where the sphere
+shadows it: under its own overhang, so the rim is dark) and of the light disc (peak
 ``chrome_highlight * intensity``, so it clips at 1 when larger). Black glossy: dark diffuse
-(albedo 0.03) plus a Fresnel reflection of the same environment and a slightly blurred light disc
+(albedo 0.03) plus a Fresnel reflection (capped at 0.25, a slightly rough coating) of the same
+environment and a slightly blurred light disc
 (peak ``black_highlight * intensity``). Sphere pixels are supersampled with anti-aliased edges.
 
 Output is float32 ``(H, W, 3)`` linear radiance, about 0..1 (highlights may exceed 1).
@@ -529,20 +531,34 @@ def _sphere_radiance(scene, sphere, points, normals, view, light, kind, intensit
     refl = 2.0 * ndotv[..., None] * normals - view
     ldir, falloff, size = _light_at(points, light, kind, scene)
     theta = np.arccos(np.clip(np.sum(refl * ldir, axis=-1), -1.0, 1.0))
-    # what the mirror sees besides the light: dark dome above, the lit table below the horizon
-    base = sphere_center_mm(scene, sphere) - [0, 0, sphere.radius * scene.pixel_size_mm]
-    table_dir, table_fall, _ = _light_at(base[None], light, kind, scene)
-    table = scene.background_albedo * max(float(table_dir[0, 2]), 0.0) * float(table_fall[0])
-    horizon = np.clip(0.5 - refl[..., 2] / 0.1, 0.0, 1.0)
-    env = (_DOME_RADIANCE * (1 - horizon) + table * horizon) * intensity
+    # what the mirror sees besides the light: the dark dome above the horizon, below it the
+    # table, dark where the sphere itself shadows it (under its overhang) or beyond the dome
+    env = intensity * _table_seen(scene, sphere, points, refl, light, kind)
     if sphere.material == "chrome":
         spot = scene.chrome_highlight * _disc(theta, size)
         return _CHROME_REFLECTANCE * env + intensity * spot
     gloss = np.sqrt(size * size + np.radians(1.0) ** 2)
-    fresnel = 0.04 + 0.96 * (1.0 - ndotv) ** 5
+    fresnel = np.minimum(0.04 + 0.96 * (1.0 - ndotv) ** 5, 0.25)  # a slightly rough coating
     diffuse = _BLACK_ALBEDO * np.clip(np.sum(normals * ldir, axis=-1), 0.0, None) * falloff
     spot = scene.black_highlight * _disc(theta, gloss)
     return intensity * (diffuse + spot) + fresnel * env
+
+
+def _table_seen(scene, sphere, points, refl, light, kind):
+    """Radiance (per unit intensity) of what the mirror reflection rays from ``points`` meet."""
+    center = sphere_center_mm(scene, sphere)
+    radius = sphere.radius * scene.pixel_size_mm
+    down = refl[..., 2] < -1e-6
+    t = np.where(down, -points[..., 2] / np.where(down, refl[..., 2], -1.0), 0.0)
+    table = points + t[..., None] * refl
+    within = down & (np.hypot(table[..., 0], table[..., 1]) < scene.dome_radius_mm)
+    ldir, falloff, _ = _light_at(table, light, kind, scene)
+    oc = table - center
+    b = np.sum(oc * ldir, axis=-1)
+    shadow = (b < 0) & (np.sum(oc * oc, axis=-1) - b * b < radius * radius)
+    lit = scene.background_albedo * np.clip(ldir[..., 2], 0.0, None) * falloff * ~shadow
+    horizon = np.clip(0.5 - refl[..., 2] / 0.1, 0.0, 1.0)
+    return _DOME_RADIANCE * (1 - horizon) + np.where(within, lit, _DOME_RADIANCE) * horizon
 
 
 def _sphere_box(scene, sphere, camera):

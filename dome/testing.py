@@ -1,4 +1,6 @@
-"""Scripted byte exchanges for driver tests (the idea of pymeasure's ``expected_protocol``).
+"""Test helpers: scripted byte exchanges, and a checker of simulated sessions' frames.
+
+Scripted exchanges follow the idea of pymeasure's ``expected_protocol``:
 
 :func:`expected_exchange` hands out a :class:`~dome.driver.Dome` on a :class:`ScriptedTransport`
 that checks every byte the driver writes against a script of ``(sent, received)`` pairs and
@@ -19,12 +21,18 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import json
 from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
 
 from dome.driver import Dome
 from dome.transport import Transport
 
-__all__ = ["ScriptedTransport", "expected_exchange"]
+__all__ = ["FrameCheck", "ScriptedTransport", "check_simulated_session", "expected_exchange",
+           "find_highlights"]
 
 Pair = tuple[bytes | None, bytes | None]
 
@@ -94,3 +102,87 @@ def expected_exchange(pairs: Sequence[Pair], *, first_rid: int = 1, **dome_optio
     dome = Dome(transport, first_rid=first_rid, **dome_options)
     yield dome
     transport.check_done()
+
+
+# -- checking the frames of a simulated session ---------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameCheck:
+    """One frame of a simulated session against the ground truth.
+
+    Attributes
+    ----------
+    led : int
+        The LED its file name says.
+    identified : int
+        The LED whose predicted sphere highlights are nearest to the frame's brightest spots.
+    error_px : float
+        Largest distance, over the spheres, between found and predicted highlight for ``led``.
+    """
+
+    led: int
+    identified: int
+    error_px: float
+
+
+def _truth_scene(truth: dict):
+    from dome import scene as _scene
+
+    width, height = truth["image_size"]
+    spheres = tuple(_scene.SphereSpec(tuple(s["center_rc"]), s["radius_px"], s.get("material", "chrome"))
+                    for s in truth["spheres"])
+    return _scene.Scene(width, height, spheres, pixel_size_mm=truth["pixel_size_mm"],
+                        dome_radius_mm=truth["dome_radius_mm"])
+
+
+def find_highlights(path, truth: dict) -> np.ndarray:
+    """Return the ``(row, col)`` of the brightest spot inside each sphere of a RAW frame.
+
+    The raw mosaic is black-subtracted and white-balanced per site (a white highlight is then
+    equally bright on every site), box-filtered 3x3 and searched within 65 % of each sphere's
+    radius: a light above 20° elevation is mirrored inside 57 % of the radius, and beyond 71 %
+    a chrome sphere mirrors the lit table.
+    """
+    import cv2
+    import rawpy
+
+    with rawpy.imread(str(path)) as raw:
+        visible = raw.raw_image_visible.astype(np.float32)
+        colors = raw.raw_colors_visible.copy()
+        black = np.asarray(raw.black_level_per_channel, np.float32)[colors]
+        wb = np.asarray(raw.camera_whitebalance, np.float32)
+        wb[3] = wb[3] or wb[1]
+    grey = cv2.blur((visible - black) * wb[colors], (3, 3))
+    rows, cols = np.mgrid[: grey.shape[0], : grey.shape[1]]
+    found = []
+    for sphere in truth["spheres"]:
+        r0, c0 = sphere["center_rc"]
+        inside = (rows - r0) ** 2 + (cols - c0) ** 2 <= (0.65 * sphere["radius_px"]) ** 2
+        masked = np.where(inside, grey, -np.inf)
+        found.append(np.unravel_index(int(np.argmax(masked)), masked.shape))
+    return np.asarray(found, float)
+
+
+def check_simulated_session(session_dir) -> list[FrameCheck]:
+    """Check every ``raw/led-NNN.dng`` of a simulated session against ``simulator.json``.
+
+    For each frame the sphere highlights are found (:func:`find_highlights`) and compared with
+    where :func:`dome.scene.highlight_truth` puts them for every LED of the dome: the frame is
+    correct when the nearest LED is the one in its name and the error is about a pixel.
+    """
+    from dome import scene as _scene
+
+    folder = Path(session_dir)
+    truth = json.loads((folder / "simulator.json").read_text())
+    scene = _truth_scene(truth)
+    predicted = {
+        led["index"]: np.asarray([h.position for h in _scene.highlight_truth(
+            scene, led["position_mm"], kind="point")]) for led in truth["leds"]}
+    checks = []
+    for path in sorted((folder / "raw").glob("led-*.dng")):
+        led = int(path.stem.split("-")[1])
+        spots = find_highlights(path, truth)
+        errors = {i: float(np.linalg.norm(spots - p, axis=1).max()) for i, p in predicted.items()}
+        checks.append(FrameCheck(led, min(errors, key=errors.get), errors[led]))
+    return checks

@@ -250,7 +250,9 @@ def _parallel(task, count: int, workers: int, tick) -> None:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def encode_images(paths, lights, *, method: str, progress=None, tmp_dir=None, **options) -> Bundle:
+def encode_images(
+    paths, lights, *, method: str, progress=None, tmp_dir=None, band_bytes: int = 16 << 20, **options
+) -> Bundle:
     """Encode an image stack into an in-memory bundle.
 
     Parameters
@@ -264,6 +266,9 @@ def encode_images(paths, lights, *, method: str, progress=None, tmp_dir=None, **
         Called after each decoded image and each projected band.
     tmp_dir : path-like, optional
         Where the temporary pixel stack goes (default: the system's temporary folder).
+    band_bytes : int, optional
+        Size of one band of the stack (N images × rows × width × 3 bytes); each worker holds a
+        few times this in memory.
     **options
         ``planes``, ``ycc_planes`` (ny, nc), ``quality``, ``sigma``, ``regularisation``,
         ``resolution``, ``holdout``, ``space``, ``colorprofile``, ``sample_budget``, ``workers``,
@@ -289,7 +294,7 @@ def encode_images(paths, lights, *, method: str, progress=None, tmp_dir=None, **
     count = _sample_size(opts["sample_budget"], npix, nfit, opts["resolution"], method)
     pick = _sample_pixels(npix, count)
     sample = np.empty((pick.size, nfit, 3), np.uint8)
-    band_rows = band_rows_for(width, nfit)
+    band_rows = band_rows_for(width, nfit, band_bytes=band_bytes)
     stack = PixelStack(tmp_dir, count=nfit, height=height, width=width, band_rows=band_rows)
     total = nfit + len(stack.bands)
     done = [0]
@@ -360,6 +365,9 @@ def encode_images(paths, lights, *, method: str, progress=None, tmp_dir=None, **
     return Bundle(info, planes)
 
 
+_RUN_KEYS = ("progress", "tmp_dir", "band_bytes")
+
+
 def encode_folder_to(out_dir, paths, lights, *, method: str, overwrite: bool = False, **options) -> Path:
     """Encode and write the bundle to ``out_dir`` atomically; return the folder.
 
@@ -370,6 +378,6 @@ def encode_folder_to(out_dir, paths, lights, *, method: str, overwrite: bool = F
     out = Path(out_dir)
     if out.exists() and not overwrite:
         raise InputError(f"{out}: output folder already exists (use --overwrite to replace it)")
-    check_options(method=method, **{k: v for k, v in options.items() if k not in ("progress", "tmp_dir")})
+    check_options(method=method, **{k: v for k, v in options.items() if k not in _RUN_KEYS})
     bundle = encode_images(paths, lights, method=method, **options)
     return write_bundle(out, bundle, overwrite=overwrite)

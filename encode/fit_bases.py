@@ -42,7 +42,7 @@ from encode.tuning import (
     REGULARISATIONS,
     choose_bilinear_prior,
     choose_rbf_sigma,
-    light_spacing,
+    default_sigma,
 )
 from encode.weights import hsh_weights, ptm_weights
 
@@ -144,7 +144,7 @@ def fit_method(
     matrix = None
     if kind == "bilinear":
         if sigma is None or regularisation is None:
-            factors = PRIOR_FACTORS if sigma is None else (sigma / light_spacing(lights),)
+            factors = PRIOR_FACTORS if sigma is None else (sigma / default_sigma(len(lights)),)
             regs = REGULARISATIONS if regularisation is None else (regularisation,)
             tuning = choose_bilinear_prior(
                 x, lights, resolution, factors=factors, regularisations=regs, max_pixels=CV_PIXELS

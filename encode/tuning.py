@@ -4,22 +4,21 @@ An RBF bundle renders a light by blending the per-light basis values with a norm
 of width sigma (relight C++/relight.js, reference §3.2.4). Sigma changes nothing at encode time,
 only how the viewer interpolates between capture lights, so it is chosen after the fit: each
 capture light j is predicted from the reconstructions at the other lights, with the kernel the
-viewer would use, and the sigma with the least squared error over the sample wins. BILINEAR's
+viewer would use, and the sigma with the best mean PSNR over the lights wins. BILINEAR's
 resampling prior width and Tikhonov weight are chosen the same way, each light being predicted by
 the grid resampled from the others.
 
-Both searches scan multiples of the light spacing (the median distance from a light to its nearest
-neighbour), which is what sets the right width: the rule relight uses (0.125 for ~100 lights,
-RelightLab's 0.125·100/N) is a stand-in for it.
+Both searches scan multiples of a default width set by the light density: relight's 0.125 for
+100 lights, scaled with the typical light spacing, which goes as 1/√N: ``σ = 0.125·√(100/N)``.
+On the RealRTI stacks (40 and 60 fit lights) cross-validation picks 0.19–0.20 for RBF, within
+1.0–1.25× of this rule, where relight's fixed 0.125 loses 0.5–1 dB at held-out lights and
+RelightLab's ``0.125·100/N`` (0.31 for 40 lights) loses up to 2 dB
+(benchmarks/results/encode_quality.md).
 
 Examples
 --------
->>> import numpy as np
->>> from encode.weights import octahedral_directions
->>> lights = octahedral_directions(5)
->>> lights = lights[lights[:, 2] > 0.2]
->>> round(light_spacing(lights), 3)
-0.518
+>>> round(default_sigma(100), 3), round(default_sigma(40), 3)
+(0.125, 0.198)
 """
 
 from __future__ import annotations
@@ -32,32 +31,27 @@ from encode.resample import resample_matrix
 from encode.weights import bilinear_weights, rbf_weights
 
 __all__ = [
-    "RBF_SIGMA_PER_SPACING",
-    "PRIOR_SIGMA_PER_SPACING",
+    "SIGMA_AT_100_LIGHTS",
     "DEFAULT_REGULARISATION",
     "Tuning",
-    "light_spacing",
-    "default_rbf_sigma",
-    "default_prior_sigma",
+    "default_sigma",
     "loo_rbf_weights",
     "loo_bilinear_weights",
-    "loo_rmse",
+    "loo_psnr",
     "choose_rbf_sigma",
     "choose_bilinear_prior",
 ]
 
-#: Default RBF sigma over the light spacing (from the cross-validated choices on real stacks,
-#: benchmarks/results/encode_quality.md).
-RBF_SIGMA_PER_SPACING = 0.6
-#: Default BILINEAR prior sigma over the light spacing.
-PRIOR_SIGMA_PER_SPACING = 0.6
+#: relight's default width for about 100 lights; :func:`default_sigma` scales it with density.
+SIGMA_AT_100_LIGHTS = 0.125
 #: relight's default Tikhonov weight.
 DEFAULT_REGULARISATION = 0.1
 
-#: Multipliers of the spacing scanned for sigma (ratio about 1.12 between neighbours).
-SIGMA_FACTORS = tuple(np.round(np.geomspace(0.25, 2.5, 21), 4))
-PRIOR_FACTORS = (0.35, 0.5, 0.7, 1.0, 1.4, 2.0)
-REGULARISATIONS = (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)
+#: Multipliers of :func:`default_sigma` scanned for the RBF sigma (ratio 1.12 between neighbours).
+SIGMA_FACTORS = tuple(float(f) for f in np.round(np.geomspace(0.3, 3.0, 21), 4))
+#: Multipliers of :func:`default_sigma` scanned for the BILINEAR prior, and the Tikhonov weights.
+PRIOR_FACTORS = (0.5, 0.6, 0.72, 0.85, 1.0, 1.2, 1.45, 1.75)
+REGULARISATIONS = (0.01, 0.03, 0.1, 0.3, 1.0)
 
 
 @dataclass(frozen=True)
@@ -65,7 +59,7 @@ class Tuning:
     """A cross-validated choice: the value, how it was chosen, and the error of every candidate."""
 
     value: tuple[float, ...]
-    rmse: float
+    psnr: float
     chosen_by: str = "leave-one-light-out"
     candidates: list = field(default_factory=list)
 
@@ -73,38 +67,19 @@ class Tuning:
         """Return a JSON-ready summary (for ``info.json``'s ``rtiflow`` block)."""
         return {
             "chosen_by": self.chosen_by,
-            "loo_rmse": round(float(self.rmse), 4),
-            "candidates": [[*map(float, c[:-1]), round(float(c[-1]), 4)] for c in self.candidates],
+            "loo_psnr": round(float(self.psnr), 3),
+            "candidates": [[*map(float, c[:-1]), round(float(c[-1]), 3)] for c in self.candidates],
         }
 
 
-def light_spacing(lights) -> float:
-    """Return the median chord distance from each light to its nearest neighbour.
+def default_sigma(nlights: int) -> float:
+    """Return the kernel width for ``nlights`` lights when none is cross-validated: ``0.125·√(100/N)``.
 
-    Raises
-    ------
-    ValueError
-        With fewer than two distinct lights.
+    Used for the RBF sigma and the BILINEAR prior, and as the centre of both searches.
     """
-    ell = np.asarray(lights, dtype=np.float64)
-    if ell.ndim != 2 or ell.shape[0] < 2:
-        raise ValueError("light_spacing needs at least two lights")
-    d2 = ((ell[:, None, :] - ell[None, :, :]) ** 2).sum(axis=2)
-    np.fill_diagonal(d2, np.inf)
-    spacing = float(np.median(np.sqrt(d2.min(axis=1))))
-    if not spacing > 0:
-        raise ValueError("the lights must be distinct")
-    return spacing
-
-
-def default_rbf_sigma(lights) -> float:
-    """Return the RBF sigma used when none is cross-validated: a fixed multiple of the spacing."""
-    return RBF_SIGMA_PER_SPACING * light_spacing(lights)
-
-
-def default_prior_sigma(lights) -> float:
-    """Return the BILINEAR prior sigma used when none is cross-validated."""
-    return PRIOR_SIGMA_PER_SPACING * light_spacing(lights)
+    if nlights < 1:
+        raise ValueError(f"nlights must be positive, got {nlights}")
+    return SIGMA_AT_100_LIGHTS * float(np.sqrt(100.0 / nlights))
 
 
 def _without(n: int, j: int) -> np.ndarray:
@@ -145,28 +120,32 @@ def _flat(values) -> np.ndarray:
     return np.ascontiguousarray(x.transpose(1, 0, 2).reshape(x.shape[1], -1))
 
 
-def loo_rmse(weights, sources, targets) -> float:
-    """Return the RMS error (0..255 units) of ``clip(weights @ sources)`` against ``targets``.
+def loo_psnr(weights, sources, targets) -> float:
+    """Return the mean over lights of the PSNR (dB) of ``clip(weights @ sources)`` against ``targets``.
+
+    The mean of per-light PSNRs is what the quality reports average; unlike the pooled squared
+    error it is not dominated by the few grazing lights with the largest errors.
 
     Parameters
     ----------
     weights : array_like of shape (N, N)
-    sources, targets : array_like of shape (S, N, 3)
-        What is blended (reconstructions or samples) and what it should match.
+    sources, targets : array_like of shape (S, N, 3), or (N, 3·S) as flattened here
+        What is blended (reconstructions or samples) and what it should match, 0..255.
 
     Examples
     --------
     >>> import numpy as np
-    >>> x = np.arange(6.0).reshape(1, 2, 3)
-    >>> loo_rmse([[0, 1], [1, 0]], x, x)
-    3.0
+    >>> x = np.zeros((1, 2, 3)); x[0, 1] = 255.0 / 10
+    >>> round(loo_psnr([[0, 1], [1, 0]], x, x), 6)
+    20.0
     """
     src = sources if isinstance(sources, np.ndarray) and sources.ndim == 2 else _flat(sources)
     tgt = targets if isinstance(targets, np.ndarray) and targets.ndim == 2 else _flat(targets)
     pred = np.asarray(weights, dtype=np.float32) @ src
     np.clip(pred, 0.0, 255.0, out=pred)
     pred -= tgt
-    return float(np.sqrt(np.mean(np.square(pred, dtype=np.float64))))
+    mse = np.maximum(np.mean(np.square(pred, dtype=np.float64), axis=1), 1e-6)
+    return float(np.mean(10.0 * np.log10(255.0**2 / mse)))
 
 
 def _subsample(samples, max_pixels: int):
@@ -188,7 +167,7 @@ def choose_rbf_sigma(reconstruction, samples, lights, *, factors=SIGMA_FACTORS, 
         The observed values.
     lights : array_like of shape (N, 3)
     factors : sequence of float, optional
-        Candidate sigmas, as multiples of :func:`light_spacing`.
+        Candidate sigmas, as multiples of :func:`default_sigma`.
     max_pixels : int, optional
         Pixels of the sample used (evenly spaced).
 
@@ -197,14 +176,14 @@ def choose_rbf_sigma(reconstruction, samples, lights, *, factors=SIGMA_FACTORS, 
     Tuning
         ``value == (sigma,)``.
     """
-    spacing = light_spacing(lights)
+    centre = default_sigma(len(lights))
     src = _flat(_subsample(reconstruction, max_pixels))
     tgt = _flat(_subsample(samples, max_pixels))
     rows = []
     for factor in factors:
-        sigma = float(factor) * spacing
-        rows.append((round(sigma, 5), loo_rmse(loo_rbf_weights(lights, sigma), src, tgt)))
-    best = min(rows, key=lambda r: r[1])
+        sigma = float(factor) * centre
+        rows.append((round(sigma, 5), loo_psnr(loo_rbf_weights(lights, sigma), src, tgt)))
+    best = max(rows, key=lambda r: r[1])
     return Tuning((best[0],), best[1], candidates=rows)
 
 
@@ -224,13 +203,13 @@ def choose_bilinear_prior(
     Tuning
         ``value == (sigma, regularisation)``.
     """
-    spacing = light_spacing(lights)
+    centre = default_sigma(len(lights))
     x = _flat(_subsample(samples, max_pixels))
     rows = []
     for factor in factors:
-        sigma = round(float(factor) * spacing, 5)
+        sigma = round(float(factor) * centre, 5)
         for k in regularisations:
             w = loo_bilinear_weights(lights, resolution, sigma=sigma, regularisation=float(k))
-            rows.append((sigma, float(k), loo_rmse(w, x, x)))
-    best = min(rows, key=lambda r: r[2])
+            rows.append((sigma, float(k), loo_psnr(w, x, x)))
+    best = max(rows, key=lambda r: r[2])
     return Tuning((best[0], best[1]), best[2], candidates=rows)

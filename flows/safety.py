@@ -7,9 +7,9 @@
   only for :class:`dome.errors.DomeConnectionError` (timeouts, a port that went away, a firmware
   reset) — never for bad data, a refused command or a broken session folder.
 - :func:`switch_dome_off` is the ``on_failure`` / ``on_crashed`` hook of the capture flows: it
-  switches every LED off through the driver the run registered with :func:`holding_dome` (the
-  port is locked while a driver has it open), or else reopens the port named in the run's
-  ``port`` parameter. A hard kill skips hooks; the firmware's watchdog covers that case.
+  reopens the dome port named in the run's ``port`` parameter and switches every LED off — for
+  when the driver could not do it itself on its way out (it tries, when it closes). A hard kill
+  skips hooks; the firmware's watchdog covers that case.
 
 Examples
 --------
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -38,7 +37,6 @@ __all__ = [
     "DomeBusyError",
     "TRANSIENT_ERRORS",
     "dome_lock",
-    "holding_dome",
     "retry_transient",
     "switch_dome_off",
 ]
@@ -50,10 +48,6 @@ TRANSIENT_ERRORS: tuple[type[BaseException], ...] = (DomeConnectionError,)
 LEASE_S = 60.0
 
 _log = logging.getLogger("rtiflow.safety")
-
-#: Drivers open in this process, by port: what the hooks switch off first.
-_OPEN_DOMES: dict[str, Any] = {}
-_OPEN_LOCK = threading.Lock()
 
 
 class DomeBusyError(DomeError):
@@ -131,19 +125,6 @@ def _running_dome_runs() -> list[str]:
         return []
 
 
-@contextlib.contextmanager
-def holding_dome(dome: Any, port: str) -> Iterator[Any]:
-    """Register the open driver ``dome`` of ``port`` for the block, so that hooks can reach it."""
-    with _OPEN_LOCK:
-        _OPEN_DOMES[str(port)] = dome
-    try:
-        yield dome
-    finally:
-        with _OPEN_LOCK:
-            if _OPEN_DOMES.get(str(port)) is dome:
-                del _OPEN_DOMES[str(port)]
-
-
 def switch_dome_off(flow: Any, flow_run: Any, state: Any) -> None:
     """``on_failure`` / ``on_crashed`` hook: switch all LEDs of the run's dome off.
 
@@ -155,16 +136,11 @@ def switch_dome_off(flow: Any, flow_run: Any, state: Any) -> None:
     port = parameters.get("port")
     if not port:
         return
-    with _OPEN_LOCK:
-        dome = _OPEN_DOMES.get(str(port))
     try:
-        if dome is not None:
-            dome.all_off()
-        else:
-            from dome.driver import Dome
+        from dome.driver import Dome
 
-            with Dome.open(port) as reopened:
-                reopened.all_off()
+        with Dome.open(port) as dome:
+            dome.all_off()
         _log.warning("dome on %s switched off after the run ended %s", port, _state_name(state))
     except Exception as exc:  # noqa: BLE001 - a hook must not mask the run's own error
         _log.error("could not switch the dome on %s off: %s", port, exc)

@@ -129,3 +129,45 @@ def test_evaluate_bundle_rejects_bad_inputs():
         evaluate_bundle(case.bundle, np.zeros((2, 40, 56, 3)), lights, holdout=[2])
     with pytest.raises(ValueError, match="2 images"):
         evaluate_bundle(case.bundle, np.zeros((3, 40, 56, 3)), lights)
+
+
+def _result_for_report():
+    case = builders.build("ptm", "rgb", 18)
+    lights = builders.dome(8)
+    images = _case_images(case, lights)
+    images[5] = np.clip(images[5] + 30, 0, 255)
+    images[2] = np.clip(images[2] + 3, 0, 255)
+    return case, lights, images, evaluate_bundle(case.bundle, images, lights, holdout=[2, 5])
+
+
+def test_report_marks_held_out_lights_and_the_worst_one(tmp_path):
+    import json
+
+    import cv2
+
+    from encode.report import (
+        DISC_CENTRE, INK, WORST, _disc_position, draw_report, error_map, quality_table,
+        write_quality_json, write_report,
+    )
+
+    case, lights, images, result = _result_for_report()
+    assert result["worst"] == 5
+    error = error_map(case.bundle, images[5], lights[5])
+    assert error.shape == (builders.HEIGHT, builders.WIDTH) and error.mean() == pytest.approx(30, abs=1)
+    canvas = draw_report(result, worst_error=error)
+    assert canvas.shape == (720, 1280, 3) and canvas.dtype == np.uint8
+    held_x, held_y = _disc_position(lights[2])
+    assert tuple(canvas[held_y - 9, held_x - 9]) == INK  # square outline corner
+    fit_x, fit_y = _disc_position(lights[0])
+    assert tuple(canvas[fit_y - 8, fit_x - 8]) != INK  # a circle has no corner
+    wx, wy = _disc_position(lights[5])
+    ring = canvas[wy - 17 : wy + 18, wx - 17 : wx + 18].reshape(-1, 3)
+    assert (np.abs(ring.astype(int) - WORST).sum(axis=1) < 60).sum() > 40
+    assert tuple(canvas[DISC_CENTRE[1], DISC_CENTRE[0]]) != (255, 255, 255)  # the disc is drawn
+    png = write_report(tmp_path / "r" / "quality.png", result, worst_error=error)
+    assert cv2.imread(str(png)).shape == (720, 1280, 3)
+    saved = json.loads(write_quality_json(tmp_path / "q.json", result).read_text())
+    assert saved["lights"][0]["psnr"] is None and saved["held_out"]["worst"] == 5
+    table = quality_table(result, limit=3)
+    assert table.splitlines()[0].startswith("set") and "held out" in table
+    assert len(table.splitlines()) == 3 + 1 + 1 + 3

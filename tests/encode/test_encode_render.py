@@ -165,3 +165,37 @@ def test_to_uint8_rounds_or_truncates():
     assert to_uint8(values).tolist() == [0, 0, 0, 2, 255, 255, 255, 0]
     assert to_uint8(values, truncate=True).tolist() == [0, 0, 0, 1, 254, 255, 255, 0]
     assert to_uint8(values.astype(np.float32)).dtype == np.uint8
+
+
+def _lambertian_stack(folder, count=36, height=40, width=48):
+    """Write a Lambertian relief with colour variation under ``count`` lights as 8-bit PNGs."""
+    import cv2
+
+    rows, cols = np.mgrid[0:height, 0:width]
+    hx = 0.6 * np.sin(2 * np.pi * cols / width)
+    hy = 0.5 * np.cos(2 * np.pi * rows / height)
+    normals = np.stack([-hx, -hy, np.ones_like(hx)], -1)
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    albedo = np.stack([0.8 + 0.1 * np.sin(cols / 7), 0.6 + 0.1 * np.cos(rows / 5), np.full_like(hx, 0.4)], -1)
+    lights = builders.dome(count)
+    paths, images = [], []
+    for k, light in enumerate(lights):
+        image = np.rint(np.clip(255 * albedo * np.clip(normals @ light, 0, None)[..., None], 0, 255))
+        path = folder / f"img{k:02d}.png"
+        cv2.imwrite(str(path), image[..., ::-1].astype(np.uint8))
+        paths.append(path)
+        images.append(image)
+    return paths, lights, images
+
+
+@pytest.mark.parametrize("method, min_psnr", [("ptm", 26), ("lptm", 26), ("hsh", 34), ("rbf", 40),
+                                               ("bilinear", 33), ("ycc", 33)])
+def test_end_to_end_encode_write_read_render_gives_back_the_input(tmp_path, method, min_psnr):
+    from encode.encoder import encode_images
+    from encode.quality import psnr
+
+    paths, lights, images = _lambertian_stack(tmp_path)
+    bundle = encode_images(paths, lights, method=method)
+    back = read_bundle(write_bundle(tmp_path / method, bundle))
+    values = [psnr(images[k], to_uint8(render(back, lights[k]))) for k in (0, 10, 20, 35)]
+    assert np.mean(values) >= min_psnr, values

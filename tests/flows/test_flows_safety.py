@@ -15,7 +15,6 @@ from dome.transport import SerialTransport
 from flows.safety import (
     DomeBusyError,
     dome_lock,
-    holding_dome,
     retry_transient,
     switch_dome_off,
 )
@@ -101,38 +100,43 @@ def test_second_run_waits_for_the_dome():
     assert got_it_at >= released_at[0]
 
 
-LEFT_OPEN: list[Dome] = []
-
-
 @flow(on_failure=[switch_dome_off], on_crashed=[switch_dome_off])
-def light_then_fail(port: str, led: int, register: bool) -> None:
-    if register:
-        dome = Dome.open(port)  # left open: the hook must switch it off through the driver
-        LEFT_OPEN.append(dome)
-        with holding_dome(dome, port):
-            dome.led_on(led, level=200)
-            raise ValueError("frame led-005.dng is black: bad data")
-    # someone lit an LED and let go of the port without switching it off
+def light_then_die(port: str, led: int, crash: bool) -> None:
+    # An LED is lit and the port let go without switching it off (the way a driver that lost
+    # the link on its way out leaves the dome), then the run fails or crashes.
     transport = SerialTransport(port)
+    while not (transport.read_line(b"\n", timeout=3.0) or b"").startswith(b"READY"):
+        pass  # wait for the boot banner
     transport.write(b"1 ON %d 200\n" % led)
-    assert transport.read_line(b"\n", timeout=2.0).startswith(b"1 OK")
+    assert (transport.read_line(b"\n", timeout=2.0) or b"").startswith(b"1 OK")
     transport.close()
+    if crash:
+        raise KeyboardInterrupt  # Prefect marks the run Crashed
     raise ValueError("frame led-005.dng is black: bad data")
 
 
-@pytest.mark.parametrize("register", [True, False], ids=["driver-open", "port-reopened"])
-def test_failure_hook_switches_the_dome_off(register):
+@pytest.mark.parametrize("crash", [False, True], ids=["on_failure", "on_crashed"])
+def test_hooks_switch_the_dome_off(crash):
     simulator = Simulator(leds=16)
     simulator.start()
     try:
-        with pytest.raises(ValueError, match="bad data"):
-            light_then_fail(simulator.path, 5, register)
+        with pytest.raises(KeyboardInterrupt if crash else ValueError):
+            light_then_die(simulator.path, 5, crash)
         assert simulator.firmware.lit == {}
         assert simulator.firmware.trips == 0  # the hook did it, not the firmware's watchdog
     finally:
-        for dome in LEFT_OPEN:
-            dome.close()
-        LEFT_OPEN.clear()
+        simulator.stop()
+
+
+def test_without_the_hook_the_led_stays_lit():
+    """Guard against a vacuous test: the same run without hooks leaves LED 5 on."""
+    simulator = Simulator(leds=16)
+    simulator.start()
+    try:
+        with pytest.raises(ValueError):
+            light_then_die.with_options(on_failure=[], on_crashed=[])(simulator.path, 5, False)
+        assert simulator.firmware.lit == {5: 200}
+    finally:
         simulator.stop()
 
 

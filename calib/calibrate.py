@@ -1,0 +1,389 @@
+"""Light calibration of a stack: spheres, highlights, directions, 3D positions.
+
+:func:`calibrate` takes any sequence of frames (arrays, or a lazy loader such as
+:class:`calib.io.ImageStack`), reads each frame at most twice (once, small, to find the spheres
+when none are given; once to crop around the spheres), and never holds more than the crops.
+
+Examples
+--------
+>>> import numpy as np
+>>> rows, cols = np.mgrid[0:120, 0:160]
+>>> def frame(light):
+...     n = np.array(light) + [0, 0, 1.0]
+...     n /= np.linalg.norm(n)
+...     r, c = 60 - 40 * n[1], 80 + 40 * n[0]          # mirror highlight, orthographic
+...     disc = (rows - 60) ** 2 + (cols - 80) ** 2 < 40**2
+...     return np.where(disc, 0.02, 0.5) + np.exp(-((rows - r) ** 2 + (cols - c) ** 2) / 3.0)
+>>> lights = [(0.3, 0.2, 0.93), (-0.4, 0.1, 0.91), (0.0, -0.5, 0.87), (0.1, 0.6, 0.79)]
+>>> lights = [np.array(l) / np.linalg.norm(l) for l in lights]
+>>> result = calibrate([frame(l) for l in lights], spheres=[(60, 80, 40)])
+>>> bool(np.degrees(np.arccos(np.sum(result.directions * lights, axis=1))).max() < 0.5)
+True
+>>> result.valid.all(), result.spheres[0].source
+(np.True_, 'user-refined')
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib import _cv
+from calib.combine import average_directions, intersect_rays
+from calib.direction import Camera, SphereGeometry, highlight_direction, sphere_geometry
+from calib.errors import CalibrationError, SphereNotFoundError, TooFewLightsError
+from calib.highlight import FailedHighlight, Highlight, find_highlight
+from calib.sphere import Sphere, find_spheres, refine_sphere
+
+#: Side of a contact-sheet tile, pixels.
+THUMBNAIL = 128
+
+
+@dataclass(frozen=True)
+class Thumbnail:
+    """A display copy of one sphere crop: ``image`` (uint8), crop ``origin`` and ``scale``."""
+
+    image: np.ndarray
+    origin: tuple[int, int]
+    scale: float
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The result of :func:`calibrate`. Arrays are per sphere ``S`` and per frame ``N``.
+
+    Attributes
+    ----------
+    names : tuple of str
+    image_shape : tuple of int
+        ``(H, W)``.
+    camera : Camera
+    spheres : tuple of Sphere
+    geometries : tuple of SphereGeometry
+        The spheres in 3D, object-plane pixel units.
+    highlights : tuple of tuple
+        ``highlights[i][s]``: the :class:`Highlight` (image coordinates) or
+        :class:`FailedHighlight` of frame ``i`` on sphere ``s``.
+    sphere_directions : ndarray of shape (S, N, 3)
+        NaN where a sphere gave no direction.
+    reflection_points : ndarray of shape (S, N, 3)
+        Object-plane pixel units.
+    directions : ndarray of shape (N, 3)
+        The light directions (unit; NaN for rejected frames): from the image centre toward the
+        triangulated position where there is one, else the weighted mean over spheres.
+    spread_deg : ndarray of shape (N,)
+        Largest angle between one sphere's direction and the mean.
+    positions : ndarray of shape (N, 3) or None
+        Triangulated light positions (two spheres or more), object-plane pixel units.
+    position_residuals : ndarray of shape (N,) or None
+        RMS distance of the rays from each position, same units.
+    ray_angles_deg : ndarray of shape (N,) or None
+    direction_sources : tuple of str
+        ``"position"``, ``"mean"`` or ``"rejected"`` per frame.
+    rejected : dict
+        Frame name -> reason, for the frames with no direction.
+    pixel_size_mm : float or None
+        Object-plane pixel size, when known (positions in mm then).
+    thumbnails : tuple of tuple of Thumbnail
+        ``thumbnails[i][s]`` for the contact sheet.
+    """
+
+    names: tuple[str, ...]
+    image_shape: tuple[int, int]
+    camera: Camera
+    spheres: tuple[Sphere, ...]
+    geometries: tuple[SphereGeometry, ...]
+    highlights: tuple
+    sphere_directions: np.ndarray
+    reflection_points: np.ndarray
+    directions: np.ndarray
+    spread_deg: np.ndarray
+    positions: np.ndarray | None
+    position_residuals: np.ndarray | None
+    ray_angles_deg: np.ndarray | None
+    direction_sources: tuple[str, ...]
+    rejected: dict
+    pixel_size_mm: float | None
+    thumbnails: tuple
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Get which frames have a direction, shape (N,)."""
+        return np.all(np.isfinite(self.directions), axis=1)
+
+    @property
+    def positions_mm(self) -> np.ndarray | None:
+        """Get the light positions in mm (None without two spheres or a pixel size)."""
+        if self.positions is None or self.pixel_size_mm is None:
+            return None
+        return self.positions * self.pixel_size_mm
+
+    def lp_entries(self) -> tuple[list[str], np.ndarray]:
+        """Return the names and directions of the valid frames, for an ``.lp`` file."""
+        keep = self.valid
+        return [n for n, k in zip(self.names, keep) if k], self.directions[keep]
+
+
+def as_grey(image) -> np.ndarray:
+    """Return a float32 grey copy, about 0..1: integers over their range, the brightest channel.
+
+    Examples
+    --------
+    >>> as_grey(np.array([[[255, 0, 10]]], np.uint8)).tolist()
+    [[1.0]]
+    """
+    image = np.asarray(image)
+    if image.ndim == 3:
+        image = image[..., :3].max(axis=2) if image.shape[2] >= 3 else image[..., 0]
+    if image.ndim != 2:
+        raise ValueError(f"a frame must be (H, W) or (H, W, C), not of shape {image.shape}")
+    if np.issubdtype(image.dtype, np.integer):
+        return image.astype(np.float32) / np.float32(np.iinfo(image.dtype).max)
+    if image.dtype == bool:
+        return image.astype(np.float32)
+    return np.asarray(image, np.float32)
+
+
+def _user_sphere(spec) -> Sphere:
+    if isinstance(spec, Sphere):
+        return spec
+    try:
+        row, col, radius = (float(v) for v in spec)
+    except (TypeError, ValueError):
+        raise ValueError(f"spheres must be Sphere objects or (row, col, radius) triples, not {spec!r}") from None
+    if not radius > 2:
+        raise ValueError(f"sphere radius must be larger than 2 pixels, not {radius}")
+    return Sphere((row, col), radius, source="user")
+
+
+def _detect(frames, count, detect_size, report, shape_of):
+    """Pass 1: find spheres on reduced copies of the frames."""
+    small = []
+    factor = 1
+    for i in range(count):
+        grey = shape_of(i, as_grey(frames[i]))
+        if i == 0:
+            factor = max(1, int(np.ceil(max(grey.shape) / detect_size)))
+        if factor > 1:
+            h, w = (grey.shape[0] // factor) * factor, (grey.shape[1] // factor) * factor
+            grey = _cv.resize_area(grey[:h, :w], (h // factor, w // factor))
+        small.append(grey.astype(np.float16))
+        report()
+    found = find_spheres(np.asarray(small, np.float32))
+    offset = (factor - 1) / 2.0
+    return [Sphere((s.center[0] * factor + offset, s.center[1] * factor + offset), s.radius * factor) for s in found]
+
+
+def _thumbnail(crop, sphere_crop) -> Thumbnail:
+    h, w = crop.shape
+    scale = THUMBNAIL / max(h, w)
+    shown = _cv.resize_area(crop, (max(1, round(h * scale)), max(1, round(w * scale)))) if scale < 1 else crop
+    scale = shown.shape[0] / h
+    inside = crop[max(0, int(sphere_crop.center[0]) - 3) : int(sphere_crop.center[0]) + 4]
+    top = max(float(np.percentile(crop, 99.5)), 1e-3)
+    del inside
+    display = np.sqrt(np.clip(shown / top, 0, 1)) * 255
+    return Thumbnail(display.astype(np.uint8), (0, 0), float(scale))
+
+
+def calibrate(
+    frames: Sequence,
+    *,
+    names: Sequence[str] | None = None,
+    spheres: Sequence | None = None,
+    camera: Camera = Camera(),
+    pixel_size_mm: float | None = None,
+    refine: bool = True,
+    min_lights: int = 3,
+    max_radius: float = 0.92,
+    detect_size: int = 1024,
+    progress: Callable[[int, int], None] | None = None,
+) -> Calibration:
+    """Calibrate the light of every frame from the reflective spheres it shows.
+
+    Parameters
+    ----------
+    frames : sequence of ndarray
+        ``N`` frames of one size, ``(H, W)`` or ``(H, W, C)``, any dtype (integers are scaled
+        by their range; floats are taken as 0..1). A lazy sequence is read at most twice.
+    names : sequence of str, optional
+        Frame names (default ``frame-000``...).
+    spheres : sequence, optional
+        The spheres, as :class:`Sphere` or ``(row, col, radius)`` guesses; found automatically
+        when not given.
+    camera : Camera
+        Orthographic by default; a perspective :class:`Camera` when the focal length is known.
+    pixel_size_mm : float, optional
+        Object-plane pixel size, so that positions are also given in mm.
+    refine : bool
+        Refine given spheres on the silhouette (kept as given when the fit strays).
+    min_lights : int
+        Fewer frames with a direction is a :class:`TooFewLightsError`.
+    max_radius : float
+        Highlights farther out than this fraction of the radius are rejected (rim).
+    detect_size : int
+        Frames are reduced to about this size to find the spheres.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each frame read.
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    SphereNotFoundError
+        No sphere found, or a given sphere cut by the frame.
+    TooFewLightsError
+        Fewer than ``min_lights`` frames gave a highlight.
+    CalibrationError
+        Frames of different sizes.
+    """
+    count = len(frames)
+    if count < 1:
+        raise CalibrationError("no frames to calibrate")
+    if min_lights < 1:
+        raise ValueError(f"min_lights must be at least 1, not {min_lights}")
+    names = tuple(names) if names is not None else tuple(f"frame-{i:03d}" for i in range(count))
+    if len(names) != count:
+        raise ValueError(f"names ({len(names)}) and frames ({count}) must have the same length")
+    given = None if spheres is None else [_user_sphere(s) for s in spheres]
+    if given is not None and not given:
+        raise ValueError("spheres must not be empty (leave it out to find spheres automatically)")
+    total = count * (1 if given else 2)
+    done = [0]
+
+    def report():
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    shape = []
+
+    def shape_of(i, grey):
+        if not shape:
+            shape.append(grey.shape)
+        elif grey.shape != shape[0]:
+            raise CalibrationError(
+                f"frame {names[i]!r} is {grey.shape[1]}x{grey.shape[0]} but the first frame is "
+                f"{shape[0][1]}x{shape[0][0]}: all frames must have one size"
+            )
+        return grey
+
+    guesses = given if given is not None else _detect(frames, count, detect_size, report, shape_of)
+    crops = [[] for _ in guesses]
+    boxes = []
+    for i in range(count):
+        grey = shape_of(i, as_grey(frames[i]))
+        if i == 0:
+            for sphere in guesses:
+                if sphere.source.startswith("user") and not sphere.inside_frame(grey.shape):
+                    raise SphereNotFoundError(
+                        f"sphere at row {sphere.center[0]:.1f}, col {sphere.center[1]:.1f}, radius "
+                        f"{sphere.radius:.1f} is cut by the frame ({grey.shape[1]}x{grey.shape[0]} pixels)"
+                    )
+                boxes.append(sphere.box(grey.shape, margin=1.3))
+        for s, (r0, c0, r1, c1) in enumerate(boxes):
+            crops[s].append(grey[r0:r1, c0:c1].astype(np.float16))
+        report()
+    image_shape = shape[0]
+    final, geometries, medians, stacks, kept_boxes, dropped = [], [], [], [], [], []
+    for guess, (r0, c0, r1, c1), stack in zip(guesses, boxes, crops):
+        stack = np.asarray(stack, np.float32)
+        local = guess.shifted(-r0, -c0)
+        sphere = guess
+        if refine or guess.source == "auto":
+            try:
+                fitted = refine_sphere(stack.max(axis=0), local.center, local.radius,
+                                       source="user-refined" if guess.source == "user" else guess.source)
+                moved = np.hypot(fitted.center[0] - local.center[0], fitted.center[1] - local.center[1])
+                if guess.source != "user" or (moved < 0.15 * guess.radius and abs(fitted.radius - guess.radius) < 0.15 * guess.radius):
+                    sphere = fitted.shifted(r0, c0)
+            except SphereNotFoundError:
+                if guess.source == "auto":
+                    dropped.append("a sphere whose silhouette could not be fitted")
+                    continue
+        if not sphere.inside_frame(image_shape):
+            if guess.source.startswith("user"):
+                raise SphereNotFoundError(
+                    f"sphere at row {sphere.center[0]:.1f}, col {sphere.center[1]:.1f}, radius {sphere.radius:.1f} "
+                    f"is cut by the frame ({image_shape[1]}x{image_shape[0]} pixels)"
+                )
+            dropped.append(f"sphere at row {sphere.center[0]:.0f}, col {sphere.center[1]:.0f} is cut by the frame")
+            continue
+        final.append(sphere)
+        geometries.append(sphere_geometry(sphere, camera, image_shape))
+        medians.append(np.median(stack, axis=0))
+        stacks.append(stack)
+        kept_boxes.append((r0, c0, r1, c1))
+    if not final:
+        raise SphereNotFoundError("no usable sphere: " + "; ".join(dropped))
+    n_s = len(final)
+    directions = np.full((n_s, count, 3), np.nan)
+    points = np.full((n_s, count, 3), np.nan)
+    weights = np.zeros((n_s, count))
+    highlights = [[None] * n_s for _ in range(count)]
+    thumbs = [[None] * n_s for _ in range(count)]
+    for s, (sphere, geometry, median, stack, (r0, c0, _, _)) in enumerate(zip(final, geometries, medians, stacks, kept_boxes)):
+        local = sphere.shifted(-r0, -c0)
+        for i in range(count):
+            found = find_highlight(stack[i], local, median=median, max_radius=max_radius)
+            thumbs[i][s] = _thumbnail(stack[i], local)
+            if found:
+                position = (found.position[0] + r0, found.position[1] + c0)
+                light, point = highlight_direction(geometry, position, camera, image_shape)
+                if light is None:
+                    found = FailedHighlight("the highlight's camera ray misses the sphere")
+                else:
+                    found = Highlight(position, found.peak, found.contrast, found.area, found.saturated,
+                                      found.sigma, found.radius_fraction)
+                    directions[s, i], points[s, i] = light, point
+                    weights[s, i] = geometry.radius**2 / (found.sigma**2 + sphere.rms**2 / max(1, len(sphere.edge_points)) + 0.05**2)
+            highlights[i][s] = found
+    mean, spread = average_directions(directions, weights)
+    positions = residuals = angles = None
+    final_dirs = mean.copy()
+    sources = ["mean" if np.all(np.isfinite(m)) else "rejected" for m in mean]
+    if n_s >= 2:
+        positions, residuals, angles = intersect_rays(points, directions, weights, min_angle_deg=1.0)
+        for i in range(count):
+            p = positions[i]
+            if not np.all(np.isfinite(p)) or p[2] <= 0:
+                continue
+            use = np.all(np.isfinite(directions[:, i]), axis=1)
+            ahead = np.einsum("sk,sk->s", p[None] - points[use, i], directions[use, i])
+            if np.all(ahead > 0) and np.linalg.norm(p) > 0:
+                final_dirs[i] = p / np.linalg.norm(p)
+                sources[i] = "position"
+    rejected = {}
+    for i in range(count):
+        if sources[i] == "rejected":
+            reasons = [h.reason for h in highlights[i] if not h]
+            rejected[names[i]] = "; ".join(dict.fromkeys(reasons)) or "no direction"
+    valid = int(np.all(np.isfinite(final_dirs), axis=1).sum())
+    if valid < min_lights:
+        common = Counter(r for r in rejected.values()).most_common(1)
+        why = f" (most often: {common[0][0]})" if common else ""
+        raise TooFewLightsError(f"only {valid} of {count} frames gave a usable highlight, {min_lights} needed{why}")
+    return Calibration(
+        names=names,
+        image_shape=tuple(int(v) for v in image_shape),
+        camera=camera,
+        spheres=tuple(final),
+        geometries=tuple(geometries),
+        highlights=tuple(tuple(h) for h in highlights),
+        sphere_directions=directions,
+        reflection_points=points,
+        directions=final_dirs,
+        spread_deg=spread,
+        positions=positions,
+        position_residuals=residuals,
+        ray_angles_deg=angles,
+        direction_sources=tuple(sources),
+        rejected=rejected,
+        pixel_size_mm=pixel_size_mm,
+        thumbnails=tuple(tuple(t) for t in thumbs),
+    )

@@ -1,0 +1,394 @@
+"""Finding calibration spheres in a stack and fitting their silhouettes to sub-pixel accuracy.
+
+A sphere is found where a small highlight moves over a disc: every frame's small bright spots
+(bright against both the frame's smooth background and the per-pixel median of the stack) are
+collected, spots from many frames that crowd together mark a sphere, the silhouette's centre is
+where the median image's edge normals meet, and its radius is the outermost edge that runs all
+around that centre. :func:`refine_sphere` then samples radial profiles across the silhouette of
+the per-pixel maximum image, takes the sub-pixel position where each profile crosses halfway
+between its levels either side of the steepest edge, and fits a circle and an ellipse.
+
+All coordinates are ``(row, col)`` pixels; images are float arrays, about 0..1.
+
+Examples
+--------
+>>> import numpy as np
+>>> rows, cols = np.mgrid[0:120, 0:160]
+>>> image = np.where((rows - 60.3) ** 2 + (cols - 70.6) ** 2 < 30.0 ** 2, 0.05, 0.6)
+>>> sphere = refine_sphere(image.astype(np.float32), (60.0, 71.0), 28.0)
+>>> np.round(sphere.center, 1).tolist(), round(sphere.radius, 1)
+([60.3, 70.6], 30.0)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial import cKDTree
+
+from calib import _cv
+from calib.errors import SphereNotFoundError
+from calib.geometry import CurveFit, ellipse_distance, fit_circle, fit_ellipse
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A calibration sphere's silhouette in the image.
+
+    Attributes
+    ----------
+    center : tuple of float
+        ``(row, col)`` of the silhouette's centre, pixels.
+    radius : float
+        Radius of the fitted circle, pixels.
+    ellipse : CurveFit or None
+        The fitted ellipse (``axes``, ``angle``), when enough edge points were found.
+    rms : float
+        RMS distance of the edge points to the circle, pixels (NaN when not refined).
+    edge_points : ndarray of shape (M, 2)
+        The sub-pixel silhouette points used (inliers), ``(row, col)``.
+    source : str
+        ``"auto"`` (found), ``"user"`` (given as is) or ``"user-refined"``.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    ellipse: CurveFit | None = None
+    rms: float = float("nan")
+    edge_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    source: str = "auto"
+
+    @property
+    def elliptical(self) -> bool:
+        """Get whether the silhouette is measurably elliptical (axes differ by over 0.5 %)."""
+        return self.ellipse is not None and self.ellipse.axes[1] < 0.995 * self.ellipse.axes[0]
+
+    def box(self, shape, margin: float = 1.25) -> tuple[int, int, int, int]:
+        """Return the crop ``(row0, col0, row1, col1)`` around the sphere, clipped to ``shape``."""
+        extent = margin * (self.ellipse.axes[0] if self.ellipse is not None else self.radius) + 3
+        r0 = max(0, int(np.floor(self.center[0] - extent)))
+        c0 = max(0, int(np.floor(self.center[1] - extent)))
+        r1 = min(int(shape[0]), int(np.ceil(self.center[0] + extent)) + 1)
+        c1 = min(int(shape[1]), int(np.ceil(self.center[1] + extent)) + 1)
+        return r0, c0, r1, c1
+
+    def inside_frame(self, shape, margin: float = 1.0) -> bool:
+        """Return whether the whole silhouette lies inside an image of ``shape``."""
+        extent = (self.ellipse.axes[0] if self.ellipse is not None else self.radius) + margin
+        r, c = self.center
+        return extent <= r <= shape[0] - 1 - extent and extent <= c <= shape[1] - 1 - extent
+
+    def shifted(self, dr: float, dc: float) -> "Sphere":
+        """Return the same sphere in coordinates shifted by ``(dr, dc)`` (e.g. into a crop)."""
+        ellipse = self.ellipse
+        if ellipse is not None:
+            ellipse = CurveFit((ellipse.center[0] + dr, ellipse.center[1] + dc), ellipse.axes, ellipse.angle, ellipse.rms, ellipse.inliers)
+        return Sphere(
+            (self.center[0] + dr, self.center[1] + dc), self.radius, ellipse, self.rms,
+            self.edge_points + [dr, dc], self.source,
+        )
+
+
+# --------------------------------------------------------------------------- sub-pixel silhouette
+
+
+def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1.15, smooth: float = 0.5):
+    """Sub-pixel silhouette points on radial profiles from ``center``.
+
+    Parameters
+    ----------
+    image : ndarray of shape (H, W)
+    center : (row, col)
+    radius : float or callable
+        The expected radius, or a function of the angle (radians, from +col toward +row).
+    inner, outer : float
+        The profiles run from ``inner * radius`` to ``outer * radius``.
+    smooth : float
+        Gaussian smoothing along the profile, pixels.
+
+    Returns
+    -------
+    points : ndarray of shape (K, 2)
+        ``(row, col)`` of the steepest edge on each profile (the polarity most profiles share).
+    strength : ndarray of shape (K,)
+        The edge's gradient along the profile, in that polarity.
+    """
+    image = np.asarray(image, np.float32)
+    base = radius if np.isscalar(radius) else float(np.mean([radius(t) for t in np.linspace(0, 6.28, 16)]))
+    count = int(np.clip(2 * np.pi * base / 1.0, 90, 1440))
+    theta = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
+    local = np.full(count, float(radius)) if np.isscalar(radius) else np.array([radius(t) for t in theta])
+    step = 0.25
+    samples = np.arange(inner, outer, step / base)
+    dist = local[:, None] * samples[None, :]
+    rows = center[0] + dist * np.sin(theta)[:, None]
+    cols = center[1] + dist * np.cos(theta)[:, None]
+    profiles = ndimage.map_coordinates(image, [rows, cols], order=1, mode="nearest")
+    if smooth > 0:
+        profiles = ndimage.gaussian_filter1d(profiles, smooth / step, axis=1, mode="nearest")
+    deriv = np.gradient(profiles, axis=1)
+    strongest = np.take_along_axis(deriv, np.abs(deriv).argmax(axis=1)[:, None], axis=1)[:, 0]
+    polarity = 1.0 if np.sum(strongest) >= 0 else -1.0
+    deriv = deriv * polarity
+    width = deriv.shape[1]
+    reach = max(2, int(round(1.5 / step)))
+    index = np.clip(deriv.argmax(axis=1), reach, width - 1 - reach)
+    k = np.arange(count)
+    strength = deriv[k, index] / step
+    # the edge is where the profile crosses halfway between its levels 1.5 px either side
+    low, high = profiles[k, index - reach], profiles[k, index + reach]
+    mid = 0.5 * (low + high)
+    window = np.arange(-reach, reach)
+    before = profiles[k[:, None], index[:, None] + window[None, :]] - mid[:, None]
+    after = profiles[k[:, None], index[:, None] + window[None, :] + 1] - mid[:, None]
+    crossing = (before * after <= 0) & (before != after)
+    nearest = np.where(crossing, np.abs(window + 0.5)[None, :], np.inf).argmin(axis=1)
+    b, a = before[k, nearest], after[k, nearest]
+    frac = np.where(a != b, b / np.where(a != b, b - a, 1.0), 0.5)
+    position = index + window[nearest] + np.clip(frac, 0.0, 1.0)
+    position = np.where(crossing.any(axis=1), position, index)
+    r_edge = (samples[0] + position * (samples[1] - samples[0])) * local
+    points = np.stack([center[0] + r_edge * np.sin(theta), center[1] + r_edge * np.cos(theta)], axis=1)
+    return points, strength
+
+
+def _select_strong(points, strength):
+    if len(strength) == 0:
+        return points[:0]
+    ok = strength > max(0.0, 0.3 * np.percentile(strength, 80))
+    return points[ok]
+
+
+def refine_sphere(image, center, radius, *, source: str = "auto", search: float = 0.15) -> Sphere:
+    """Fit the silhouette near a guess: radial sub-pixel edges, then a circle and an ellipse.
+
+    Parameters
+    ----------
+    image : ndarray of shape (H, W)
+        An image where the silhouette shows: best the stack's per-pixel maximum, where the rim
+        of a sphere resting on a table is not darkened by the sphere's own shadow.
+    center : (row, col)
+        The guessed centre.
+    radius : float
+        The guessed radius, good to about ``search``.
+    source : str
+        Recorded in the result.
+    search : float
+        Relative half-width of the band searched around the guess.
+
+    Raises
+    ------
+    SphereNotFoundError
+        When too few edge points are found to fit a circle.
+    """
+    if not radius > 2:
+        raise ValueError(f"radius must be larger than 2 pixels, not {radius}")
+    points, strength = radial_edges(image, center, radius, inner=1 - search, outer=1 + search)
+    points = _select_strong(points, strength)
+    if len(points) < 8:
+        raise SphereNotFoundError(f"no silhouette edge found around ({center[0]:.1f}, {center[1]:.1f}) r={radius:.1f}")
+    circle = fit_circle(points)
+    # second pass: a narrower band around the fitted circle
+    points, strength = radial_edges(image, circle.center, circle.radius, inner=0.94, outer=1.06)
+    points = _select_strong(points, strength)
+    if len(points) < 8:
+        raise SphereNotFoundError(f"no silhouette edge found around ({center[0]:.1f}, {center[1]:.1f}) r={radius:.1f}")
+    circle = fit_circle(points)
+    ellipse = None
+    if len(points) >= 20:
+        try:
+            ellipse = fit_ellipse(points)
+        except Exception:  # degenerate points: keep the circle
+            ellipse = None
+        if ellipse is not None and not (0.8 * circle.radius < ellipse.axes[1] <= ellipse.axes[0] < 1.25 * circle.radius):
+            ellipse = None
+    if ellipse is not None and ellipse.axes[1] < 0.995 * ellipse.axes[0]:
+        # refit the edges along the ellipse, whose centre is better than the circle's
+        e = ellipse
+
+        def along(t):
+            return _ellipse_radius(e, t)
+
+        pts, strength = radial_edges(image, e.center, along, inner=0.95, outer=1.05)
+        pts = _select_strong(pts, strength)
+        if len(pts) >= 20:
+            try:
+                ellipse = fit_ellipse(pts)
+                points = pts[ellipse.inliers]
+            except Exception:
+                pass
+    inliers = points[circle.inliers] if len(circle.inliers) == len(points) else points
+    return Sphere(circle.center, circle.radius, ellipse, circle.rms, inliers, source)
+
+
+def _ellipse_radius(ellipse: CurveFit, t: float) -> float:
+    a, b = ellipse.axes
+    phi = t - ellipse.angle
+    return a * b / np.hypot(b * np.cos(phi), a * np.sin(phi))
+
+
+# --------------------------------------------------------------------------- automatic detection
+
+
+def _spots(frame, median, size):
+    """Centroids and peaks of the small bright spots of one frame."""
+    tophat = frame - _cv.grey_opening(frame, size)
+    score = np.minimum(tophat, frame - median)
+    peak = float(score.max())
+    if peak < 0.02:
+        return np.zeros((0, 2)), np.zeros(0)
+    labels, areas, centroids = _cv.connected_components(score > 0.5 * peak)
+    peaks = ndimage.maximum(score, labels, np.arange(1, len(areas) + 1))
+    order = np.argsort(peaks)[::-1][:8]
+    return centroids[order], np.asarray(peaks)[order]
+
+
+def _meeting_point(image, start, window, spread):
+    """Robust least-squares point where the strong edges' normal lines meet, near ``start``."""
+    r0 = max(0, int(start[0] - window))
+    c0 = max(0, int(start[1] - window))
+    crop = _cv.gaussian_blur(image[r0 : int(start[0] + window) + 1, c0 : int(start[1] + window) + 1], 1.0)
+    gr, gc = np.gradient(crop)
+    mag = np.hypot(gr, gc)
+    if mag.max() <= 0:
+        return np.asarray(start, float)
+    rows, cols = np.nonzero(mag > np.percentile(mag, 85))
+    weights = mag[rows, cols]
+    normals = np.stack([gr[rows, cols], gc[rows, cols]], axis=1) / weights[:, None]
+    points = np.stack([rows + r0, cols + c0], axis=1).astype(float)
+    perp = np.stack([normals[:, 1], -normals[:, 0]], axis=1)
+    offsets = (perp * points).sum(axis=1)
+    center = np.asarray(start, float)
+    keep = np.abs(perp @ center - offsets) < max(5.0, spread)
+    if keep.sum() < 10:
+        return center
+    perp, offsets, weights = perp[keep], offsets[keep], weights[keep]
+    scale = max(2.0, spread / 3)
+    for _ in range(40):
+        w = weights / (1.0 + ((perp @ center - offsets) / scale) ** 2)
+        a = (perp[:, :, None] * perp[:, None, :] * w[:, None, None]).sum(axis=0)
+        b = (perp * (offsets * w)[:, None]).sum(axis=0)
+        new = np.linalg.solve(a + 1e-9 * np.eye(2), b)
+        scale = max(0.5, scale * 0.8)
+        moved = np.hypot(*(new - center))
+        center = new
+        if moved < 1e-3:
+            break
+    return center
+
+
+def _ring_radius(image, center, r_min, r_max):
+    """The outermost radius whose edge runs around most of ``center``, or None."""
+    r_max = max(r_max, r_min + 4)
+    count = 180
+    theta = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    radii = np.arange(max(1.0, r_min), r_max, 0.5)
+    rows = center[0] + radii[None, :] * np.sin(theta)[:, None]
+    cols = center[1] + radii[None, :] * np.cos(theta)[:, None]
+    inside = (rows >= 0) & (rows <= image.shape[0] - 1) & (cols >= 0) & (cols <= image.shape[1] - 1)
+    profiles = ndimage.map_coordinates(image, [rows, cols], order=1, mode="nearest")
+    profiles = ndimage.gaussian_filter1d(profiles, 2.0, axis=1)
+    deriv = np.abs(np.gradient(profiles, axis=1))
+    deriv = ndimage.maximum_filter1d(deriv, 5, axis=1)
+    deriv = np.where(inside, deriv, 0.0)
+    support = np.percentile(deriv, 35, axis=0)
+    floor = np.median(support) + 1e-9
+    peaks = [
+        i for i in range(2, len(radii) - 2)
+        if support[i] >= support[i - 2 : i + 3].max() and support[i] > 4 * floor and support[i] > 0.08 * support.max()
+    ]
+    return float(radii[peaks[-1]]) if peaks else None
+
+
+def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None) -> tuple[Sphere, ...]:
+    """Find the calibration spheres in a stack: where small highlights move over a disc.
+
+    Parameters
+    ----------
+    frames : ndarray of shape (N, H, W)
+        Grey frames, about 0..1 (a reduced-size copy of a large stack is enough; the result is
+        refined at full size with :func:`refine_sphere`).
+    max_spheres : int
+        At most this many spheres are returned, largest support first.
+    min_frames : int, optional
+        Spots from at least this many frames must gather on a sphere (default: a third of N,
+        at least 3).
+
+    Returns
+    -------
+    tuple of Sphere
+        Sorted left to right (by column).
+
+    Raises
+    ------
+    SphereNotFoundError
+        When the frames are dark, or no group of moving highlights sits on a visible disc.
+    """
+    frames = np.asarray(frames, np.float32)
+    if frames.ndim != 3 or len(frames) < 1:
+        raise ValueError(f"frames must have shape (N, H, W), not {frames.shape}")
+    n, h, w = frames.shape
+    if min_frames is None:
+        min_frames = max(3, int(np.ceil(n / 3))) if n >= 3 else n
+    brightest = float(frames.max())
+    if brightest < 0.05:
+        raise SphereNotFoundError(f"no sphere found: the {n} frames are dark (brightest value {brightest:.3f} of 1)")
+    median = np.median(frames, axis=0)
+    maximum = frames.max(axis=0)
+    size = max(7, int(0.08 * min(h, w)))
+    spots, owners = [], []
+    for index, frame in enumerate(frames):
+        centroids, _ = _spots(frame, median, size)
+        spots.append(centroids)
+        owners.extend([index] * len(centroids))
+    spots = np.concatenate(spots) if spots else np.zeros((0, 2))
+    owners = np.asarray(owners)
+    if len(spots) < min_frames:
+        raise SphereNotFoundError(f"no sphere found: only {len(spots)} highlight spots in {n} frames")
+    if len(spots) > 1:
+        dist, _ = cKDTree(spots).query(spots, k=min(3, len(spots)))
+        eps = max(4.0, 3.0 * float(np.median(dist[:, -1])))
+        labels = fcluster(linkage(spots, "single"), eps, criterion="distance")
+    else:
+        labels = np.ones(1, int)
+    found = []
+    for label in np.unique(labels):
+        members = labels == label
+        if len(np.unique(owners[members])) < min_frames:
+            continue
+        pts = spots[members]
+        start = np.median(pts, axis=0)
+        spread = max(3.0, float(np.percentile(np.hypot(*(pts - start).T), 95)))
+        window = min(5 * spread + 10, 0.5 * max(h, w))
+        center = _meeting_point(median, start, window, spread)
+        reach = float(np.max(np.hypot(*(pts - center).T)))
+        limit = min(5 * spread + 10, 0.5 * max(h, w))
+        radius = _ring_radius(median, center, 1.08 * reach + 1, max(limit, 1.5 * reach + 4))
+        if radius is None:
+            continue
+        try:
+            sphere = refine_sphere(maximum, tuple(center), radius, search=0.1)
+        except SphereNotFoundError:
+            continue
+        if np.max(np.hypot(*(pts - np.asarray(sphere.center)).T)) > 0.97 * sphere.radius:
+            continue
+        found.append((len(np.unique(owners[members])), sphere))
+    if not found:
+        raise SphereNotFoundError(
+            f"no sphere found in {n} frames: no group of moving highlights lies on a visible disc "
+            "(give the sphere by hand)"
+        )
+    found.sort(key=lambda item: -item[0])
+    return tuple(sorted((s for _, s in found[:max_spheres]), key=lambda s: s.center[1]))
+
+
+def on_sphere(sphere: Sphere, points, *, fraction: float = 1.0) -> np.ndarray:
+    """Return which ``(row, col)`` points lie inside ``fraction`` of the silhouette."""
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    if sphere.ellipse is not None:
+        e = sphere.ellipse
+        return ellipse_distance(points, e.center, (e.axes[0] * fraction, e.axes[1] * fraction), e.angle) <= 0
+    return np.hypot(*(points - np.asarray(sphere.center)).T) <= fraction * sphere.radius

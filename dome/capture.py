@@ -1,0 +1,213 @@
+"""Whole capture sessions: on a real dome, on the simulated one, and resumed after a crash.
+
+These are the entry points the CLI and the Prefect flows call; each returns a
+:class:`~dome.sequencer.CaptureResult` and leaves everything in the session folder.
+
+* :func:`start_session` + :func:`capture` — a real dome on ``port``, frames from ``hot_folder``.
+* :func:`simulate_capture` — the pty firmware simulator and the simulated camera, with faults.
+* :func:`resume_session` — shoot what a session still misses, with its own recorded settings
+  (a simulated session restarts its simulated dome and camera).
+
+Examples
+--------
+>>> import tempfile
+>>> with tempfile.TemporaryDirectory() as captures:
+...     result = simulate_capture(captures, leds=4, size=(64, 48), seed=1)
+...     result.state, sorted(result.frames)
+('complete', [1, 2, 3, 4])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from dome.camera import CAMERA_FAULTS, SimulatedCamera, simulated_leds
+from dome.driver import Dome
+from dome.errors import SessionError
+from dome.hotfolder import HotFolder
+from dome.sequencer import CaptureResult, CaptureSequencer, CaptureSettings
+from dome.session import load_session, new_session
+from dome.simulator import DOME_FAULTS, Simulator
+
+__all__ = ["ALL_FAULTS", "SimulationConfig", "capture", "resume_session", "simulate_capture",
+           "start_session"]
+
+Progress = Callable[[int, int], None]
+#: Every fault kind ``--faults`` accepts.
+ALL_FAULTS = DOME_FAULTS + CAMERA_FAULTS
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationConfig:
+    """Timings of the simulated dome and camera (short: a test session takes seconds).
+
+    Attributes
+    ----------
+    camera_delay_s : (float, float)
+        Range of the camera's delay from the shot to the file.
+    late_s : float
+        Extra delay of a late file.
+    boot_s, slow_s, unplug_s : float
+        Firmware boot time, lateness of a slow reply, time a pulled cable stays out.
+    reply_timeout_s : float
+        The driver's reply timeout on the simulated link.
+    settle_s : float
+        The hot folder's settle time.
+    """
+
+    camera_delay_s: tuple[float, float] = (0.04, 0.12)
+    late_s: float = 1.0
+    boot_s: float = 0.2
+    slow_s: float = 0.6
+    unplug_s: float = 0.5
+    reply_timeout_s: float = 0.25
+    settle_s: float = 0.06
+
+    def capture_settings(self, **overrides) -> CaptureSettings:
+        """Return sequencer settings matched to these timings."""
+        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.4, watchdog_ms=2000,
+                    keepalive_s=0.4, reconnect_timeout_s=5.0, max_shots=6)
+        return CaptureSettings(**{**base, **overrides})
+
+
+def start_session(captures_dir, *, leds: Sequence[int], port: str, hot_folder, dark: bool = False,
+                  settings: CaptureSettings | None = None, profile: dict | None = None,
+                  object_name: str = "", operator: str = "", session_id: str | None = None) -> Path:
+    """Create a session folder for a real dome and record how it is to be captured."""
+    settings = settings or CaptureSettings()
+    return new_session(captures_dir, leds=leds, dark=dark, profile=profile,
+                       object_name=object_name, operator=operator, session_id=session_id,
+                       settings={"port": str(port), "hot_folder": str(Path(hot_folder).resolve()),
+                                 "capture": settings.to_json()})
+
+
+def capture(session_dir, *, port: str | None = None, hot_folder=None,
+            progress: Progress | None = None, retry_dead: bool = False,
+            settle_s: float = 0.3, codec=None) -> CaptureResult:
+    """Open the dome on ``port`` (default: the session's) and shoot the session's missing frames.
+
+    Raises
+    ------
+    DomePortError, DomeHandshakeError
+        No dome on the port.
+    SessionError
+        The session folder is unusable.
+    """
+    folder = Path(session_dir)
+    data = load_session(folder)
+    recorded = data.get("settings", {})
+    if recorded.get("simulate"):
+        raise SessionError(f"{folder} is a simulated session: use resume_session / --simulate")
+    port = port or recorded.get("port")
+    hot_folder = hot_folder or recorded.get("hot_folder")
+    if not port or not hot_folder:
+        raise SessionError(f"{folder}/session.json names no port or hot folder; give them")
+    settings = CaptureSettings.from_json(recorded.get("capture", {}))
+    hot = HotFolder(hot_folder, settle_s=settle_s)
+    with Dome.open(port, codec=codec, watchdog_ms=settings.watchdog_ms) as dome:
+        return CaptureSequencer(dome, hot, folder, settings=settings,
+                                retry_dead=retry_dead).run(progress=progress)
+
+
+def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int] = (160, 120),
+                     faults: Sequence[str] = (), seed: int = 0, dark: bool = False,
+                     rates: dict[str, float] | None = None, config: SimulationConfig | None = None,
+                     settings: CaptureSettings | None = None,
+                     session_dir=None, session_id: str | None = None,
+                     progress: Progress | None = None,
+                     on_session: Callable[[Path], None] | None = None) -> CaptureResult:
+    """Capture a session on the simulated dome and camera (or resume one: ``session_dir``).
+
+    Parameters
+    ----------
+    captures_dir : path
+        Where the new session folder goes (ignored when ``session_dir`` is given).
+    leds : int
+        LEDs of the simulated dome; all are shot, 1..leds.
+    size : (int, int)
+        Image ``(width, height)``.
+    faults : sequence of str
+        Any of :data:`ALL_FAULTS`.
+    seed : int
+        Seed of the faults, the dead LED and the sensor noise.
+    dark : bool
+        Also shoot a dark frame.
+    rates : dict, optional
+        Probability of each fault kind per command (dome) or per shot (camera).
+    config, settings : optional
+        Simulation timings and sequencer settings (default: tuned for short sessions).
+    session_dir : path, optional
+        Resume this simulated session with its own recorded settings (the other options are
+        then ignored).
+    on_session : callable, optional
+        Called with the session folder as soon as it exists (the CLI prints it).
+    """
+    if session_dir is not None:
+        folder = Path(session_dir)
+        data = load_session(folder)
+        sim = data.get("settings", {}).get("simulate")
+        if not sim:
+            raise SessionError(f"{folder} was not captured with --simulate: resume it on a dome")
+        leds, size, faults, seed = sim["leds"], tuple(sim["size"]), sim["faults"], sim["seed"]
+        rates, dark = sim.get("rates"), data["dark"]
+        config = SimulationConfig(**{k: (tuple(v) if isinstance(v, list) else v)
+                                     for k, v in sim.get("config", {}).items()})
+        settings = CaptureSettings.from_json(data["settings"].get("capture", {}))
+        run_seed = seed + 1000 * int(data.get("runs", 0))
+    else:
+        unknown = sorted(set(faults) - set(ALL_FAULTS))
+        if unknown:
+            raise ValueError(f"faults must be among {', '.join(ALL_FAULTS)}; got {unknown}")
+        if captures_dir is None:
+            raise ValueError("captures_dir is required for a new session")
+        config = config or SimulationConfig()
+        settings = settings or config.capture_settings(expected_size=tuple(size))
+        folder = new_session(captures_dir, leds=list(range(1, leds + 1)), dark=dark,
+                             session_id=session_id, object_name="simulated scene",
+                             settings={"simulate": {"leds": leds, "size": list(size),
+                                                    "faults": list(faults), "seed": seed,
+                                                    "rates": dict(rates or {}),
+                                                    "config": dataclasses.asdict(config)},
+                                       "capture": settings.to_json(),
+                                       "hot_folder": "hot"})
+        run_seed = seed
+    if on_session is not None:
+        on_session(folder)
+    hot_dir = folder / "hot"
+    hot_dir.mkdir(exist_ok=True)
+    positions = simulated_leds(leds)
+    camera = SimulatedCamera(hot_dir, leds=positions, size=size, seed=run_seed,
+                             faults=[f for f in faults if f in CAMERA_FAULTS], rates=rates,
+                             delay_s=config.camera_delay_s, late_s=config.late_s)
+    simulator = Simulator(leds=leds, faults=[f for f in faults if f in DOME_FAULTS], seed=seed,
+                          rates=rates, on_shutter=camera.trigger, boot_s=config.boot_s,
+                          slow_s=config.slow_s, unplug_s=config.unplug_s)
+    if simulator.dead_leds or not (folder / "simulator.json").exists():
+        camera.write_ground_truth(folder, dead_leds=list(simulator.dead_leds))
+    # the dead LED is drawn from the dome seed, so it is the same LED on every run
+    with camera, simulator as path:
+        with Dome.open(path, timeout=config.reply_timeout_s, ready_timeout=5.0) as dome:
+            sequencer = CaptureSequencer(dome, HotFolder(hot_dir, settle_s=config.settle_s),
+                                         folder, settings=settings)
+            result = sequencer.run(progress=progress)
+    result.counts.update({f"fault:{k}": v for k, v in simulator.counts().items()})
+    for entry in camera.fault_log:
+        key = f"fault:{entry['fault']}"
+        result.counts[key] = result.counts.get(key, 0) + 1
+    return result
+
+
+def resume_session(session_dir, *, progress: Progress | None = None, port: str | None = None,
+                   hot_folder=None, retry_dead: bool = False) -> CaptureResult:
+    """Shoot only what ``session_dir`` still misses, with the session's own settings.
+
+    A simulated session restarts the simulated dome and camera; a real one reopens its port
+    (or ``port``) and watches its hot folder (or ``hot_folder``).
+    """
+    data = load_session(session_dir)
+    if data.get("settings", {}).get("simulate"):
+        return simulate_capture(session_dir=session_dir, progress=progress)
+    return capture(session_dir, port=port, hot_folder=hot_folder, progress=progress,
+                   retry_dead=retry_dead)

@@ -1,0 +1,562 @@
+"""The capture sequencer: one verified frame per LED, journaled, resumable.
+
+For each LED still missing from the session: LED on → shutter → wait for the camera's new file
+→ verify it (complete, readable, the session's size, not a duplicate by sha256, lit) → keep it
+as ``raw/led-NNN.<ext>`` → LED off, with every command and every file in the journal.
+
+Invariants that make a lost reply, a reset, a pulled cable or a flaky camera harmless:
+
+* The lit LED never changes while a shot of it may still be on its way. When a shot brings no
+  file in ``frame_timeout_s`` the same LED is shot again, and any frame that then arrives —
+  the late one or the new one — is a frame of that LED. After a reshoot the sequencer waits
+  (``drain_s``) for the stragglers before it moves on; they are journaled as extras.
+* A file is verified before it counts: a half-written file, a truncated one, a duplicate copy
+  and a file of the wrong size are journaled and skipped.
+* A dark frame (no light above ``min_signal``, or above the dark frame) is never kept as the
+  LED's frame. If the dome says the LED is on, the LED is shot once more; dark twice means a
+  dead LED, named in session.json and the result.
+* A link error (timeout, reset banner, disconnect) makes the driver recover (handshake, reopen
+  the port) and the LED is switched on again before the next shot.
+* A kept frame is never overwritten (``os.link`` refuses an existing name).
+
+Examples
+--------
+See :func:`dome.capture.simulate_capture` for a whole session on the simulated dome.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from dome.driver import Dome
+from dome.errors import CaptureError, DomeConnectionError, DomeError
+from dome.frames import FrameError, FrameInfo, inspect_frame
+from dome.hotfolder import HotFolder
+from dome.session import (RAW_DIR, Journal, frame_name, load_session, session_progress,
+                          update_session)
+
+__all__ = ["CaptureResult", "CaptureSequencer", "CaptureSettings"]
+
+log = logging.getLogger(__name__)
+Progress = Callable[[int, int], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class CaptureSettings:
+    """How the sequencer shoots.
+
+    Attributes
+    ----------
+    level : int
+        LED level 1..255.
+    pulse_ms : int
+        Shutter pulse length.
+    frame_timeout_s : float
+        Wait for the camera's file after each shot before shooting the same LED again.
+    drain_s : float
+        After a reshoot, wait this long for late files of the same LED before moving on.
+    max_shots : int
+        Shots per LED before it is given up (left missing for ``--resume``).
+    min_signal : float
+        A lit frame's mean level above black (fraction of range) must exceed this, and exceed
+        the dark frame's level by this much.
+    watchdog_ms : int
+        Firmware watchdog period set at the start of the run.
+    keepalive_s : float
+        Ping the dome this often while waiting for the camera.
+    reconnect_timeout_s : float
+        How long to wait for a dome that went away.
+    max_recoveries : int
+        Link recoveries allowed per run before it stops.
+    expected_size : (int, int) or None
+        Required frame size ``(width, height)``; default: the first frame's.
+    """
+
+    level: int = 255
+    pulse_ms: int = 100
+    frame_timeout_s: float = 5.0
+    drain_s: float = 3.0
+    max_shots: int = 5
+    min_signal: float = 0.02
+    watchdog_ms: int = 3000
+    keepalive_s: float = 1.0
+    reconnect_timeout_s: float = 30.0
+    max_recoveries: int = 50
+    expected_size: tuple[int, int] | None = None
+
+    def __post_init__(self):
+        if not 1 <= self.level <= 255:
+            raise ValueError(f"level must be in 1..255, got {self.level}")
+        if not 1 <= self.pulse_ms <= 10_000:
+            raise ValueError(f"pulse_ms must be in 1..10000, got {self.pulse_ms}")
+        for name in ("frame_timeout_s", "keepalive_s", "reconnect_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.drain_s < 0 or not 0 <= self.min_signal < 1:
+            raise ValueError(f"drain_s must be >= 0 and min_signal in [0, 1), got "
+                             f"{self.drain_s}, {self.min_signal}")
+        if self.max_shots < 1 or self.max_recoveries < 0:
+            raise ValueError("max_shots must be >= 1 and max_recoveries >= 0")
+
+    def to_json(self) -> dict:
+        """Return the settings as a JSON-able dict."""
+        data = dataclasses.asdict(self)
+        data["expected_size"] = list(self.expected_size) if self.expected_size else None
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict) -> CaptureSettings:
+        """Return settings from :meth:`to_json` output (unknown keys ignored)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        kwargs = {k: v for k, v in data.items() if k in names}
+        if kwargs.get("expected_size"):
+            kwargs["expected_size"] = tuple(kwargs["expected_size"])
+        return cls(**kwargs)
+
+
+@dataclasses.dataclass
+class CaptureResult:
+    """The outcome of one :meth:`CaptureSequencer.run`.
+
+    Attributes
+    ----------
+    session_dir : Path
+    state : {"complete", "incomplete"}
+    captured : list of int
+        LEDs shot in this run.
+    frames : dict of int to str
+        Every LED with a kept frame → its path relative to the session.
+    dead : list of int
+        LEDs that gave no light.
+    missing : list of int
+        LEDs still without a frame (resume to retry).
+    dark_frame : str or None
+    counts : dict of str to int
+        shots, reshoots, duplicates, rejected, extras, recoveries, dark_strikes.
+    """
+
+    session_dir: Path
+    state: str
+    captured: list[int]
+    frames: dict[int, str]
+    dead: list[int]
+    missing: list[int]
+    dark_frame: str | None
+    counts: dict[str, int]
+
+    def summary(self) -> str:
+        """Return a one-paragraph human summary."""
+        text = (f"session {self.session_dir}: {self.state}; {len(self.frames)} frames "
+                f"({len(self.captured)} this run)")
+        if self.dark_frame:
+            text += ", dark frame"
+        if self.dead:
+            text += f"; DEAD LEDs (no light, not kept): {', '.join(map(str, self.dead))}"
+        if self.missing:
+            text += f"; missing LEDs: {', '.join(map(str, self.missing))} (use --resume)"
+        busy = {k: v for k, v in self.counts.items() if v}
+        return text + (f"; {', '.join(f'{k}={v}' for k, v in busy.items())}" if busy else "")
+
+
+class _Dark(Exception):
+    def __init__(self, info: FrameInfo, data: bytes):
+        self.info, self.data = info, data
+
+
+class CaptureSequencer:
+    """Shoot the missing frames of a session folder.
+
+    Parameters
+    ----------
+    dome : Dome
+        An open, handshaken dome (its camera fires on :meth:`Dome.shutter`).
+    hot_folder : HotFolder or path
+        Where the camera's files appear.
+    session_dir : path
+        A folder made by :func:`dome.session.new_session` (or one to resume).
+    leds : sequence of int, optional
+        Must equal the session's LED list when given (default: the session's).
+    settings : CaptureSettings, optional
+        Default: the settings recorded in session.json under ``capture``, else the defaults.
+    retry_dead : bool
+        Shoot LEDs found dead in an earlier run again.
+    """
+
+    def __init__(self, dome: Dome, hot_folder: HotFolder | str | os.PathLike, session_dir,
+                 leds: Sequence[int] | None = None, *, settings: CaptureSettings | None = None,
+                 retry_dead: bool = False) -> None:
+        self.session_dir = Path(session_dir)
+        data = load_session(self.session_dir)
+        if leds is not None and list(leds) != data["leds"]:
+            raise ValueError(f"leds must equal the session's LED list {data['leds'][:8]}...")
+        if settings is None:
+            settings = CaptureSettings.from_json(data.get("settings", {}).get("capture", {}))
+        self.dome = dome
+        self.hot = hot_folder if isinstance(hot_folder, HotFolder) else HotFolder(hot_folder)
+        self.settings = settings
+        self.retry_dead = retry_dead
+        self.leds = list(data["leds"])
+        n = dome.n_leds
+        if n is not None and max(self.leds) > n:
+            raise CaptureError(f"session {self.session_dir} uses LED {max(self.leds)} but the dome "
+                               f"on {dome.port} has {n} LEDs (wrong profile?)")
+        self.counts = dict.fromkeys(("shots", "reshoots", "duplicates", "rejected", "extras",
+                                     "recoveries", "dark_strikes"), 0)
+        self._journal: Journal | None = None
+        self._known: set[str] = set()
+        self._size = settings.expected_size
+        self._dark_signal: float | None = None
+        self._frames: dict[int, dict] = {}
+        self._dead: list[int] = []
+        self._captured: list[int] = []
+        self._last_ping = 0.0
+
+    # -- the run ---------------------------------------------------------------------------------
+    def run(self, *, progress: Progress | None = None) -> CaptureResult:
+        """Shoot every missing frame; return the :class:`CaptureResult`.
+
+        Raises
+        ------
+        DomeError
+            The dome stayed unreachable or refused a command; the session is left resumable
+            (state ``interrupted``) and the error names it.
+        """
+        folder = self.session_dir
+        before = session_progress(folder, retry_dead=self.retry_dead)
+        self._frames = dict(before.done)
+        self._dead = list(before.dead)
+        self._known = {r["sha256"] for r in before.done.values()}
+        if before.dark_record:
+            self._known.add(before.dark_record["sha256"])
+            self._dark_signal = before.dark_record.get("signal")
+        if self._size is None and before.done:
+            first = next(iter(before.done.values()))
+            if first.get("size"):
+                self._size = tuple(first["size"])
+        total = len(self.leds) + (1 if before.dark_needed else 0)
+        self._journal = Journal(folder)
+        previous_hook = self.dome.on_exchange
+        self.dome.on_exchange = self._on_exchange
+        data = load_session(folder)
+        update_session(folder, state="capturing", runs=int(data.get("runs", 0)) + 1)
+        self._journal.append("run-start", resumed=bool(before.done or before.dark_done),
+                             missing=before.missing, done=sorted(before.done), dead=before.dead,
+                             dome=self.dome.info.model if self.dome.info else None)
+        self.hot.snapshot()
+        for stale in (folder / RAW_DIR).glob(".*.tmp"):
+            stale.unlink()
+        state, error = "interrupted", None
+        try:
+            self._guard(lambda: self.dome.set_watchdog(self.settings.watchdog_ms))
+            self._guard(self.dome.all_off)
+            for led, path in before.unjournaled.items():
+                self._adopt(led, path)
+            done = len(self._frames) + len(self._dead) + (1 if before.dark_done else 0)
+            if progress:
+                progress(done, total)
+            dark_frame = before.dark_record["file"] if before.dark_record else None
+            if before.dark_needed and not before.dark_done:
+                dark_frame = self._shoot_dark()
+                done += 1
+                if progress:
+                    progress(done, total)
+            failures = 0
+            for led in self.leds:
+                if led in self._frames or led in self._dead:
+                    continue
+                outcome = self._shoot_led(led)
+                failures = failures + 1 if outcome == "failed" else 0
+                if failures >= 2:
+                    raise CaptureError(f"the camera delivered no usable frame for 2 LEDs in a row "
+                                       f"(last: LED {led}); check the camera and the hot folder "
+                                       f"{self.hot.folder}")
+                done += outcome != "failed"
+                if progress:
+                    progress(done, total)
+            missing = [i for i in self.leds if i not in self._frames and i not in self._dead]
+            state = "complete" if not missing and (dark_frame or not before.dark_needed) else "incomplete"
+        except DomeError as exc:
+            error = exc
+            exc.session_dir = folder  # so a caller can name the session to resume
+            raise
+        finally:
+            try:
+                self._guard(self.dome.all_off, recover=False)
+            except DomeError:
+                pass
+            self.dome.on_exchange = previous_hook
+            result = self._finish(state, error, before)
+            self._journal.close()
+        return result
+
+    def _finish(self, state: str, error: Exception | None, before) -> CaptureResult:
+        folder = self.session_dir
+        progress = session_progress(folder)
+        frames = {led: rec["file"] for led, rec in sorted(progress.done.items())}
+        dead = sorted(set(self._dead))
+        missing = [i for i in self.leds if i not in frames and i not in dead]
+        dark = progress.dark_record["file"] if progress.dark_record else None
+        self._journal.append("run-end", state=state, error=str(error) if error else None,
+                             captured=self._captured, dead=dead, missing=missing, counts=self.counts)
+        update_session(folder, state=state, dead_leds=dead, dark_frame=dark,
+                       frames=[{"led": led, "file": rec["file"], "sha256": rec["sha256"],
+                                "signal": rec.get("signal"), "clipped": rec.get("clipped")}
+                               for led, rec in sorted(progress.done.items())],
+                       summary={"frames": len(frames), "dead": dead, "missing": missing,
+                                "counts": self.counts, "error": str(error) if error else None})
+        return CaptureResult(folder, state, list(self._captured), frames, dead, missing, dark,
+                             dict(self.counts))
+
+    # -- one LED ---------------------------------------------------------------------------------
+    def _shoot_led(self, led: int) -> str:
+        s = self.settings
+        fired = received = strikes = 0
+        light_on = False
+        evidence: list[tuple[FrameInfo, bytes]] = []
+        outcome = "failed"
+        while fired < s.max_shots:
+            try:
+                if not light_on:
+                    self.dome.led_on(led, level=s.level)
+                    light_on = True
+                self._fire(led, fired)
+                fired += 1
+                found = self._await_frame(s.frame_timeout_s)
+            except _Dark as dark:
+                received += 1
+                if not self._guard(lambda: led in self.dome.status().lit):
+                    self._journal.append("led-found-off", led=led)
+                    light_on = False
+                    continue
+                strikes += 1
+                self.counts["dark_strikes"] += 1
+                evidence.append((dark.info, dark.data))
+                self._journal.append("dark-frame-for-led", led=led, source=str(dark.info.path),
+                                     sha256=dark.info.sha256, signal=round(dark.info.signal, 6))
+                if strikes >= 2:
+                    self._declare_dead(led, evidence)
+                    outcome = "dead"
+                    break
+                continue
+            except DomeConnectionError as exc:
+                self._recover(exc)
+                light_on = False
+                continue
+            if found is None:
+                self._journal.append("no-frame", led=led, shot=fired, timeout_s=s.frame_timeout_s)
+                continue
+            received += 1
+            info, data = found
+            self._keep(led, info, data, fired)
+            outcome = "ok"
+            break
+        if outcome == "failed":
+            self._journal.append("led-failed", led=led, shots=fired)
+        self.counts["reshoots"] += max(0, fired - 1)
+        self._guard(lambda: self.dome.led_off(led))
+        if fired > received:
+            self._drain(fired - received, led)
+        return outcome
+
+    def _fire(self, led: int | None, previous: int) -> None:
+        self.counts["shots"] += 1
+        self._journal.append("shot", led=led, attempt=previous + 1)
+        self.dome.shutter(pulse_ms=self.settings.pulse_ms)
+
+    def _await_frame(self, timeout: float) -> tuple[FrameInfo, bytes] | None:
+        """Return the first good new frame within ``timeout``; raise _Dark for a black one."""
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            for path in self.hot.wait(timeout=left, tick=self._keepalive,
+                                      tick_every=self._tick_every()):
+                checked = self._check_file(path)
+                if checked is None:
+                    continue
+                info, data = checked
+                if info.signal < self._dark_limit():
+                    raise _Dark(info, data)
+                return checked
+        return None
+
+    def _check_file(self, path: Path) -> tuple[FrameInfo, bytes] | None:
+        try:
+            data = path.read_bytes()
+            info = inspect_frame(path, expected_size=self._size, data=data)
+        except (FrameError, OSError) as exc:
+            self.counts["rejected"] += 1
+            self._journal.append("file-rejected", source=str(path),
+                                 reason=getattr(exc, "reason", "unreadable"), message=str(exc))
+            return None
+        if info.sha256 in self._known:
+            self.counts["duplicates"] += 1
+            self._journal.append("file-duplicate", source=str(path), sha256=info.sha256)
+            return None
+        self._known.add(info.sha256)
+        if self._size is None:
+            self._size = (info.width, info.height)
+        return info, data
+
+    def _dark_limit(self) -> float:
+        base = self._dark_signal if self._dark_signal is not None else 0.0
+        return base + self.settings.min_signal
+
+    def _drain(self, outstanding: int, led: int | None) -> None:
+        """Wait for files of shots still in flight; they are journaled as extras, not kept."""
+        deadline = time.monotonic() + self.settings.drain_s
+        while outstanding > 0 and (left := deadline - time.monotonic()) > 0:
+            for path in self.hot.wait(timeout=left, tick=self._keepalive,
+                                      tick_every=self._tick_every()):
+                try:
+                    data = path.read_bytes()
+                    info = inspect_frame(path, data=data)
+                except (FrameError, OSError):
+                    outstanding -= 1
+                    self._journal.append("file-extra", source=str(path), led=led, valid=False)
+                    continue
+                if info.sha256 in self._known:
+                    self._journal.append("file-duplicate", source=str(path), sha256=info.sha256)
+                    continue
+                self._known.add(info.sha256)
+                outstanding -= 1
+                self.counts["extras"] += 1
+                self._journal.append("file-extra", source=str(path), led=led, valid=True,
+                                     sha256=info.sha256)
+
+    # -- keeping frames --------------------------------------------------------------------------
+    def _store(self, name: str, data: bytes) -> Path:
+        raw = self.session_dir / RAW_DIR
+        final = raw / name
+        tmp = raw / f".{name}.tmp"
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        try:
+            os.link(tmp, final)  # never replaces an existing frame
+        except FileExistsError:
+            raise CaptureError(f"{final} already exists: a captured frame is never overwritten") from None
+        finally:
+            tmp.unlink()
+        fd = os.open(raw, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        return final
+
+    def _record(self, led: int, info: FrameInfo, path: Path, shots: int, **extra) -> dict:
+        rel = path.relative_to(self.session_dir).as_posix()
+        return self._journal.append(
+            "frame", led=led, file=rel, source=str(info.path), sha256=info.sha256,
+            bytes=info.nbytes, size=[info.width, info.height], signal=round(info.signal, 6),
+            clipped=info.clipped, shots=shots, **extra)
+
+    def _keep(self, led: int, info: FrameInfo, data: bytes, shots: int) -> None:
+        path = self._store(frame_name(led, info.path.suffix), data)
+        self._frames[led] = self._record(led, info, path, shots)
+        self._captured.append(led)
+
+    def _adopt(self, led: int, path: Path) -> None:
+        """A frame in raw/ that the journal does not know (crash right after the rename)."""
+        try:
+            info = inspect_frame(path, expected_size=self._size)
+        except FrameError as exc:
+            quarantine = self.session_dir / RAW_DIR / "rejected"
+            quarantine.mkdir(exist_ok=True)
+            target = quarantine / f"{path.stem}.unjournaled{path.suffix}"
+            os.rename(path, target)
+            self._journal.append("frame-quarantined", led=led, file=str(target), message=str(exc))
+            return
+        if self._size is None:
+            self._size = (info.width, info.height)
+        self._known.add(info.sha256)
+        self._frames[led] = self._record(led, info, path, 0, adopted=True)
+
+    def _declare_dead(self, led: int, evidence: list[tuple[FrameInfo, bytes]]) -> None:
+        quarantine = self.session_dir / RAW_DIR / "rejected"
+        quarantine.mkdir(exist_ok=True)
+        files = []
+        for n, (info, data) in enumerate(evidence, 1):
+            name = f"led-{led:03d}.dark-{n}{info.path.suffix.lower()}"
+            if not (quarantine / name).exists():
+                (quarantine / name).write_bytes(data)
+            files.append(f"{RAW_DIR}/rejected/{name}")
+        self._dead.append(led)
+        self._journal.append("dead-led", led=led, evidence=files,
+                             signal=[round(i.signal, 6) for i, _ in evidence],
+                             limit=round(self._dark_limit(), 6))
+        log.info("LED %d gives no light: declared dead", led)
+
+    def _shoot_dark(self) -> str | None:
+        s = self.settings
+        fired = received = 0
+        kept = None
+        while fired < s.max_shots and kept is None:
+            try:
+                self.dome.all_off()
+                self._fire(None, fired)
+                fired += 1
+                deadline = time.monotonic() + s.frame_timeout_s
+                while kept is None and (left := deadline - time.monotonic()) > 0:
+                    for path in self.hot.wait(timeout=left, tick=self._keepalive,
+                                              tick_every=self._tick_every()):
+                        checked = self._check_file(path)
+                        if checked is not None:
+                            received += 1
+                            kept = checked
+                            break
+            except DomeConnectionError as exc:
+                self._recover(exc)
+        if fired > received:
+            self._drain(fired - received, None)
+        if kept is None:
+            self._journal.append("dark-failed", shots=fired)
+            return None
+        info, data = kept
+        path = self._store(f"dark{info.path.suffix.lower()}", data)
+        rel = path.relative_to(self.session_dir).as_posix()
+        self._journal.append("dark-frame", file=rel, source=str(info.path), sha256=info.sha256,
+                             bytes=info.nbytes, size=[info.width, info.height],
+                             signal=round(info.signal, 6), shots=fired)
+        self._dark_signal = info.signal
+        if info.signal >= s.min_signal:
+            self._journal.append("warning", message=f"dark frame is not dark (level "
+                                 f"{info.signal:.3f}): stray light in the room?")
+        return rel
+
+    # -- the link --------------------------------------------------------------------------------
+    def _on_exchange(self, event: str, line: str) -> None:
+        if self._journal is not None:
+            self._journal.append("cmd", kind=event, line=line)
+
+    def _tick_every(self) -> float:
+        watchdog = self.dome.watchdog_ms or self.settings.watchdog_ms
+        return max(0.05, min(self.settings.keepalive_s, watchdog / 3000))
+
+    def _keepalive(self) -> None:
+        self.dome.ping()
+
+    def _recover(self, exc: DomeConnectionError) -> None:
+        self.counts["recoveries"] += 1
+        self._journal.append("link-error", error=type(exc).__name__, message=str(exc))
+        if self.counts["recoveries"] > self.settings.max_recoveries:
+            raise CaptureError(f"gave up after {self.settings.max_recoveries} link recoveries: {exc}")
+        info = self.dome.recover(timeout=self.settings.reconnect_timeout_s)
+        self._journal.append("link-recovered", model=info.model, resets=self.dome.resets)
+        self.dome.all_off()
+
+    def _guard(self, action: Callable[[], object], *, recover: bool = True):
+        """Run one dome action, recovering from link errors (a few tries)."""
+        for attempt in range(4):
+            try:
+                return action()
+            except DomeConnectionError as exc:
+                if not recover or attempt == 3:
+                    raise
+                self._recover(exc)
+        return None  # pragma: no cover

@@ -1,0 +1,215 @@
+"""The text of ``info.json``: relight's layout out, any relight version's fields in.
+
+:func:`format_info` writes the keys in relight's order (``RtiBuilder::saveJSON``) with floats
+that read back exactly; :func:`parse_info` decodes any relight ``info.json``, including the
+older ones (shared ``scale``, ``sigma`` on every type, no ``quality``/``colorprofile``, the basis
+in ``materials.bin`` beside it).
+
+Examples
+--------
+>>> import numpy as np
+>>> from encode.bundle_info import BundleInfo
+>>> info = BundleInfo(type="ptm", colorspace="rgb", width=2, height=1, nplanes=9,
+...                   scale=np.full(9, 0.1), bias=np.zeros(9), lights=np.zeros((0, 3)))
+>>> text = format_info(info)
+>>> parse_info(json.loads(text), folder=".").scale[0]
+np.float64(0.1)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from encode.bundle_info import PCA_TYPES, TYPES, BundleInfo, check_info
+from encode.errors import BundleError
+
+__all__ = ["format_info", "parse_info"]
+
+
+def _num(value) -> str:
+    """Format a float with the shortest text that reads back exactly."""
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"cannot write the non-finite number {number!r} to info.json")
+    if number == int(number) and abs(number) < 1e15:
+        return str(int(number))
+    return repr(number)
+
+
+def _num_list(values) -> str:
+    return ",".join(_num(v) for v in np.asarray(values, dtype=np.float64).ravel())
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"info.extra holds a {type(value).__name__}, which JSON cannot store")
+
+
+def format_info(info: BundleInfo) -> str:
+    """Return the text of ``info.json`` for ``info``, laid out as relight writes it.
+
+    Examples
+    --------
+    >>> info = BundleInfo(type="ptm", colorspace="rgb", width=2, height=1, nplanes=9,
+    ...                   scale=np.full(9, 0.5), bias=np.zeros(9), lights=np.zeros((0, 3)))
+    >>> print(format_info(info).splitlines()[3])
+    "type":"ptm",
+    """
+    check_info(info)
+    out = ["{", f'"width": {int(info.width)}, "height": {int(info.height)},', '"format": "jpg",']
+    if info.pixel_size_mm:
+        out.append(f'"pixelSizeInMM": {_num(info.pixel_size_mm)},')
+    out.append(f'"type":"{info.type}",')
+    if info.type == "bilinear":
+        out.append(f'"resolution": {int(info.resolution)},')
+    out.append(f'"colorspace":"{info.colorspace}",')
+    if info.type == "rbf" and info.sigma is not None:
+        out.append(f'"sigma": {_num(info.sigma)},')
+    lights = np.asarray(info.lights, dtype=np.float64)
+    if lights.size:
+        out.append(f'"lights": [{", ".join(_num(v) for v in lights.ravel())}],')
+    if info.colorspace == "mycc":
+        out.append(f'"yccplanes": [{", ".join(str(int(v)) for v in info.yccplanes)}],')
+    else:
+        out.append(f'"nplanes": {int(info.nplanes)},')
+    out.append(f'"quality": {int(info.quality)},')
+    out.append(f'"colorprofile": {json.dumps(info.colorprofile)},')
+    if info.type in PCA_TYPES:
+        flat = np.asarray(info.basis, dtype=np.uint8).ravel().tolist()
+        lines = [",".join(map(str, flat[i : i + 80])) for i in range(0, len(flat), 80)]
+        out.append('"basis": [\n' + ",\n".join(lines) + "],")
+    material = []
+    if info.type in PCA_TYPES:
+        material.append(f' "range": [{_num_list(info.range)}]')
+    material.append(f' "scale": [{_num_list(info.scale)}]')
+    material.append(f' "bias": [{_num_list(info.bias)}] }}')
+    out.append('"materials": [\n{\n' + ",\n".join(material) + "\n]" + ("," if info.extra else ""))
+    if info.extra:
+        out.append('"rtiflow": ' + json.dumps(info.extra, default=_jsonable, allow_nan=False))
+    out.append("}")
+    return "\n".join(out) + "\n"
+
+
+def _int_field(data: dict, key: str, source: Path, *, default=None):
+    value = data.get(key, default)
+    if value is None:
+        raise BundleError(f"{source}: missing {key!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        raise BundleError(f"{source}: {key!r} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _float_list(value, key: str, source: Path) -> np.ndarray:
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise BundleError(f"{source}: {key!r} must be a list of numbers")
+    return np.asarray(value, dtype=np.float64)
+
+
+def _read_basis(data: dict, folder: Path, source: Path, size: int) -> np.ndarray:
+    if "basis" in data:
+        raw = data["basis"]
+        if not isinstance(raw, list) or not all(isinstance(v, int) and 0 <= v <= 255 for v in raw):
+            raise BundleError(f"{source}: 'basis' must be a list of integers 0..255")
+        if len(raw) != size:
+            raise BundleError(f"{source}: 'basis' has {len(raw)} values, expected {size}")
+        return np.asarray(raw, dtype=np.uint8)
+    legacy = folder / "materials.bin"
+    if not legacy.is_file():
+        raise BundleError(f"{source}: no 'basis' and no materials.bin beside it")
+    raw = np.fromfile(legacy, dtype=np.uint8)
+    if raw.size != size:
+        raise BundleError(f"{legacy}: has {raw.size} bytes, expected {size}")
+    return raw
+
+
+def parse_info(data, *, folder, source=None) -> BundleInfo:
+    """Decode the parsed JSON of an ``info.json`` (``folder`` is where ``materials.bin`` would be).
+
+    Examples
+    --------
+    >>> data = {"width": 1, "height": 1, "type": "ptm", "colorspace": "rgb", "nplanes": 9,
+    ...         "materials": [{"scale": [1] * 9, "bias": [0] * 9}]}
+    >>> parse_info(data, folder=".").quality
+    95
+    """
+    folder = Path(folder)
+    source = Path(source) if source is not None else folder / "info.json"
+    if not isinstance(data, dict):
+        raise BundleError(f"{source}: the top level must be a JSON object")
+    kind = data.get("type")
+    if kind not in TYPES:
+        raise BundleError(f"{source}: unknown type {kind!r} (expected one of {', '.join(TYPES)})")
+    colorspace = data.get("colorspace")
+    if not isinstance(colorspace, str):
+        raise BundleError(f"{source}: missing 'colorspace'")
+    width = _int_field(data, "width", source)
+    height = _int_field(data, "height", source)
+    ycc = None
+    if "yccplanes" in data:
+        raw = data["yccplanes"]
+        if not isinstance(raw, list) or len(raw) != 3 or not all(isinstance(v, int) for v in raw):
+            raise BundleError(f"{source}: 'yccplanes' must be [ny, nc, nc]")
+        ycc = tuple(raw)
+        nplanes = sum(ycc)
+    else:
+        nplanes = _int_field(data, "nplanes", source)
+    materials = data.get("materials")
+    if not isinstance(materials, list) or not materials or not isinstance(materials[0], dict):
+        raise BundleError(f"{source}: 'materials' must be a list holding one object")
+    material = materials[0]
+    for key in ("scale", "bias"):
+        if key not in material:
+            raise BundleError(f"{source}: materials[0] has no {key!r}")
+    lights = _float_list(data.get("lights", []), "lights", source)
+    if lights.size % 3:
+        raise BundleError(f"{source}: 'lights' has {lights.size} numbers, not a multiple of 3")
+    lights = lights.reshape(-1, 3)
+    sigma = data.get("sigma")
+    if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))):
+        raise BundleError(f"{source}: 'sigma' must be a number, got {sigma!r}")
+    resolution = _int_field(data, "resolution", source) if "resolution" in data else None
+    extra = data.get("rtiflow", {})
+    if not isinstance(extra, dict):
+        raise BundleError(f"{source}: 'rtiflow' must be an object")
+    info = BundleInfo(
+        type=kind,
+        colorspace=colorspace,
+        width=width,
+        height=height,
+        nplanes=nplanes,
+        scale=_float_list(material["scale"], "scale", source),
+        bias=_float_list(material["bias"], "bias", source),
+        lights=lights,
+        range=_float_list(material["range"], "range", source) if "range" in material else None,
+        sigma=None if sigma is None else float(sigma),
+        resolution=resolution,
+        yccplanes=ycc,
+        quality=_int_field(data, "quality", source, default=95),
+        colorprofile=str(data.get("colorprofile", "sRGB")),
+        extra=extra,
+        pixel_size_mm=float(data["pixelSizeInMM"]) if data.get("pixelSizeInMM") else None,
+    )
+    if kind in PCA_TYPES:
+        if kind == "bilinear" and resolution is None:
+            raise BundleError(f"{source}: bilinear bundle has no 'resolution'")
+        if kind == "rbf" and lights.shape[0] == 0:
+            raise BundleError(f"{source}: rbf bundle has no 'lights'")
+        ndim = info.ndim
+        flat = _read_basis(data, folder, source, (nplanes + 1) * ndim * 3)
+        info.basis = flat.reshape(nplanes + 1, ndim, 3)
+    try:
+        check_info(info)
+    except ValueError as exc:
+        raise BundleError(f"{source}: {exc}") from exc
+    return info

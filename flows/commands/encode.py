@@ -1,0 +1,165 @@
+"""``rtiflow encode``: a folder of images plus an ``.lp`` light file to a relight bundle.
+
+``INPUT_DIR`` holds the images (JPEG, PNG, TIFF; 8 or 16 bit) and one ``.lp`` file (or name it
+with ``--lp``). Lines of the ``.lp`` are matched to files by name; only when no name resolves are
+the images taken in sorted order, and a note says so. The bundle is built in a temporary folder
+and renamed to ``OUT_DIR`` at the end, so a failure leaves nothing behind; an existing
+``OUT_DIR`` is replaced only with ``--overwrite``.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> register(parser.add_subparsers(dest="command"))
+>>> args = parser.parse_args(["encode", "in", "-o", "out", "--method", "ycc", "--ycc-planes", "6,6"])
+>>> args.method, parse_ycc_planes(args.ycc_planes)
+('ycc', (6, 6))
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from calib.lp import read_lp
+from encode.bundle import read_info
+from encode.encoder import DEFAULT_PLANES, METHODS, check_options, encode_folder_to
+from encode.errors import InputError
+from encode.images import match_images
+from flows.progress import progress_bar
+
+#: Library option names and the flags that set them, for error messages.
+FLAGS = {
+    "planes": "--planes",
+    "ycc_planes": "--ycc-planes",
+    "quality": "--quality",
+    "sigma": "--sigma",
+    "regularisation": "--regularisation",
+    "resolution": "--resolution",
+    "holdout": "--holdout",
+    "sample_budget": "--sample-budget",
+    "workers": "--workers",
+}
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``encode`` parser."""
+    parser = subparsers.add_parser(
+        "encode",
+        help="encode an image folder + .lp into a relight bundle",
+        description="Fit PTM, LPTM, HSH, RBF, BILINEAR or YCC to a folder of images lit from the "
+        "directions of its .lp file and write a relight web bundle (info.json + plane_N.jpg).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("input", type=Path, metavar="INPUT_DIR", help="folder of images plus one .lp file")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT_DIR", help="bundle folder to create")
+    parser.add_argument("--method", required=True, choices=METHODS, help="encoding")
+    parser.add_argument("--planes", type=int, metavar="N", help=f"coefficient planes (defaults: {DEFAULT_PLANES})")
+    parser.add_argument("--ycc-planes", metavar="NY,NC", help="ycc: luma and chroma planes (default N/3,N/3)")
+    parser.add_argument("--quality", type=int, default=95, metavar="Q", help="JPEG quality of the planes")
+    parser.add_argument("--sigma", type=float, metavar="S",
+                        help="rbf kernel / bilinear prior width (default: cross-validated on the lights)")
+    parser.add_argument("--regularisation", type=float, metavar="K",
+                        help="bilinear Tikhonov weight (default: cross-validated)")
+    parser.add_argument("--resolution", type=int, default=8, metavar="R", help="bilinear grid side")
+    parser.add_argument("--holdout", type=int, metavar="K", help="leave every K-th light out of the fit")
+    parser.add_argument("--sample-budget", default="64", metavar="MB",
+                        help="pixel sample for the fit: megabytes, or pixels with a 'px' suffix")
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="threads for decoding and projecting")
+    parser.add_argument("--lp", type=Path, metavar="FILE", help="the light file (default: the one .lp in INPUT_DIR)")
+    parser.add_argument("--input-space", choices=("auto", "srgb", "linear"), default="auto",
+                        help="how the images are encoded (auto: 8-bit sRGB, 16-bit/float linear)")
+    parser.add_argument("--colorprofile", choices=("sRGB", "RGB"), default="sRGB",
+                        help="space of the planes: sRGB display values or linear RGB")
+    parser.add_argument("--overwrite", action="store_true", help="replace OUT_DIR if it exists")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def parse_ycc_planes(text: str | None) -> tuple[int, int] | None:
+    """Parse ``NY,NC``; raise ValueError naming ``ycc_planes`` on anything else.
+
+    Examples
+    --------
+    >>> parse_ycc_planes("10, 4"), parse_ycc_planes(None)
+    ((10, 4), None)
+    """
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*(\d+)\s*,\s*(\d+)\s*", text)
+    if match is None:
+        raise ValueError(f"ycc_planes: expected NY,NC (two integers), got {text!r}")
+    return int(match.group(1)), int(match.group(2))
+
+
+def _flagged(message: str) -> str:
+    name = re.match(r"[a-z_]+", message)
+    if name and name.group(0) in FLAGS:
+        return FLAGS[name.group(0)] + message[name.end() :]
+    return message
+
+
+def find_lp(folder: Path) -> Path:
+    """Return the one ``.lp`` file of ``folder``; raise InputError naming the folder otherwise."""
+    if not folder.is_dir():
+        raise InputError(f"{folder}: input folder not found")
+    found = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".lp" and p.is_file())
+    if not found:
+        raise InputError(f"{folder}: no .lp light file in the input folder")
+    if len(found) > 1:
+        names = ", ".join(p.name for p in found)
+        raise InputError(f"{folder}: {len(found)} .lp files ({names}); pass --lp to choose one")
+    return found[0]
+
+
+def run(args) -> int:
+    """Encode ``args.input`` into ``args.output``; return the exit code."""
+    say = lambda kind, text: print(f"rtiflow encode: {kind}: {text}", file=sys.stderr)  # noqa: E731
+    options = {
+        "planes": args.planes,
+        "quality": args.quality,
+        "sigma": args.sigma,
+        "regularisation": args.regularisation,
+        "resolution": args.resolution,
+        "holdout": args.holdout,
+        "space": args.input_space,
+        "colorprofile": args.colorprofile,
+        "sample_budget": args.sample_budget,
+        "workers": args.workers,
+    }
+    try:
+        options["ycc_planes"] = parse_ycc_planes(args.ycc_planes)
+        checked = check_options(method=args.method, **options)
+    except ValueError as exc:
+        say("error", _flagged(str(exc)))
+        return 2
+    out = args.output
+    if out.exists() and not args.overwrite:
+        raise InputError(f"{out}: output folder already exists (use --overwrite to replace it)")
+    lp_path = args.lp if args.lp is not None else find_lp(args.input)
+    if not args.input.is_dir():
+        raise InputError(f"{args.input}: input folder not found")
+    if not lp_path.is_file():
+        raise InputError(f"{lp_path}: light file not found")
+    light_file = read_lp(lp_path)
+    matched = match_images(args.input, light_file.names, light_file.vectors, source=lp_path.name)
+    if matched.note:
+        say("note", matched.note)
+    for warning in checked["warnings"]:
+        say("warning", warning)
+    with progress_bar(f"encoding {args.method}") as report:
+        written = encode_folder_to(
+            out, matched.paths, matched.lights, method=args.method, overwrite=args.overwrite,
+            progress=report, **options,
+        )
+    info = read_info(written)
+    held = (info.extra.get("holdout") or {}).get("indices", [])
+    extra = f", {len(held)} held out" if held else ""
+    sigma = f", sigma {info.sigma:g}" if info.sigma else ""
+    print(
+        f"{written}: {info.type}/{info.colorspace}, {info.nplanes} planes, {info.width}x{info.height}, "
+        f"{len(info.lights)} lights{extra}{sigma}"
+    )
+    return 0

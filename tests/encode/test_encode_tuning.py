@@ -1,0 +1,107 @@
+"""Cross-validated kernel widths: leave-one-light-out predicts held-out quality."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from encode.resample import resample_matrix
+from encode.tuning import (
+    Tuning,
+    choose_bilinear_prior,
+    choose_rbf_sigma,
+    default_sigma,
+    loo_bilinear_weights,
+    loo_psnr,
+    loo_rbf_weights,
+)
+from encode.weights import bilinear_weights, rbf_weights
+
+
+def fibonacci(n, offset=0.5):
+    i = np.arange(n) + offset
+    z = 1 - i / n * 0.8
+    r = np.sqrt(1 - z * z)
+    phi = i * np.pi * (3 - np.sqrt(5))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+
+
+FIT = fibonacci(40)
+TEST = fibonacci(23, offset=0.25) @ np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]])
+
+
+def shading(lights, count=400, seed=0):
+    """Lambertian pixels with random normals and albedos plus a soft highlight: (count, N, 3)."""
+    rng = np.random.default_rng(seed)
+    n = rng.normal(size=(count, 3)) * [0.4, 0.4, 0]
+    n[:, 2] = 1
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    albedo = rng.uniform(80, 220, size=(count, 1, 3))
+    dot = np.clip(n @ lights.T, 0, None)[..., None]
+    half = lights + [0, 0, 1]
+    half /= np.linalg.norm(half, axis=1, keepdims=True)
+    spec = np.clip(n @ half.T, 0, None)[..., None] ** 8
+    return np.clip(albedo * dot + 30 * spec, 0, 255)
+
+
+def test_default_sigma_follows_density():
+    assert default_sigma(100) == pytest.approx(0.125)
+    assert default_sigma(25) == pytest.approx(0.25)
+    with pytest.raises(ValueError):
+        default_sigma(0)
+
+
+def test_loo_rbf_weights_exclude_each_light():
+    w = loo_rbf_weights(FIT, 0.2)
+    assert np.all(np.diag(w) == 0)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+    others = np.arange(1, 40)
+    np.testing.assert_allclose(w[0, others], rbf_weights(FIT[0], FIT[others], 0.2)[0])
+
+
+def test_loo_bilinear_weights_predict_constants():
+    w = loo_bilinear_weights(FIT, 8, sigma=0.2, regularisation=0.1)
+    assert np.all(np.diag(w) == 0)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-9)
+
+
+def test_loo_psnr_is_the_mean_over_lights():
+    x = np.zeros((2, 3, 3))
+    x[:, 1] = 25.5  # predicting light 1 from the others errs by 25.5 (20 dB), lights 0 and 2 are exact
+    w = np.array([[0, 0, 1.0], [1.0, 0, 0], [1.0, 0, 0]])
+    assert loo_psnr(w, x, x) == pytest.approx((20.0 + 2 * 10 * np.log10(255**2 / 1e-6)) / 3)
+
+
+def test_rbf_sigma_chosen_by_loo_is_near_best_at_new_lights():
+    fit, test = shading(FIT), shading(TEST)
+    tuning = choose_rbf_sigma(fit, fit, FIT)
+    assert isinstance(tuning, Tuning) and tuning.chosen_by == "leave-one-light-out"
+    sigmas = [c[0] for c in tuning.candidates]
+    assert sigmas[0] < tuning.value[0] < sigmas[-1]
+
+    def test_psnr(sigma):
+        pred = np.clip(np.einsum("mn,snk->smk", rbf_weights(TEST, FIT, sigma), fit), 0, 255)
+        mse = np.mean((pred - test) ** 2, axis=(0, 2))
+        return np.mean(10 * np.log10(255**2 / mse))
+
+    scores = {s: test_psnr(s) for s in sigmas}
+    assert scores[tuning.value[0]] > max(scores.values()) - 0.5
+    assert scores[tuning.value[0]] > test_psnr(0.06) + 1.0  # a too-narrow kernel is clearly worse
+    summary = tuning.as_dict()
+    assert summary["loo_psnr"] == pytest.approx(tuning.psnr, abs=1e-3) and len(summary["candidates"]) == 21
+
+
+def test_bilinear_prior_chosen_by_loo_is_near_best_at_new_lights():
+    fit, test = shading(FIT, 200), shading(TEST, 200)
+    factors, regs = (0.5, 1.0, 2.0), (0.01, 0.1, 1.0)
+    tuning = choose_bilinear_prior(fit, FIT, 8, factors=factors, regularisations=regs)
+    assert len(tuning.candidates) == 9
+
+    def test_psnr(sigma, k):
+        m = resample_matrix(FIT, 8, sigma=sigma, regularisation=k)
+        pred = np.clip(np.einsum("mn,snk->smk", bilinear_weights(TEST, 8) @ m, fit), 0, 255)
+        mse = np.mean((pred - test) ** 2, axis=(0, 2))
+        return np.mean(10 * np.log10(255**2 / mse))
+
+    scores = {(s, k): test_psnr(s, k) for s, k, _ in tuning.candidates}
+    assert scores[tuning.value] > max(scores.values()) - 0.5

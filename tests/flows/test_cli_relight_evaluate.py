@@ -1,0 +1,158 @@
+"""``rtiflow relight`` and ``rtiflow evaluate`` through the real dispatcher."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from calib.lp import write_lp
+from encode.bundle import read_bundle, write_bundle
+from encode.colour import srgb_encode
+from encode.render import render, to_uint8
+from flows.cli import main
+
+
+def _load_builders():
+    name = "encode_bundle_builders"
+    if name not in sys.modules:
+        path = Path(__file__).resolve().parents[1] / "encode" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+builders = _load_builders()
+
+
+def read_png(path):
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert image is not None and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    return image[..., ::-1]
+
+
+@pytest.fixture
+def bundle_dir(tmp_path):
+    return write_bundle(tmp_path / "bundle", builders.build("rbf", "mrgb", 9).bundle)
+
+
+def test_relight_writes_the_reference_render(bundle_dir, tmp_path, capsys):
+    out = tmp_path / "out" / "r.png"
+    assert main(["relight", str(bundle_dir), "--light", "0.5", "0.3", "0.8", "-o", str(out)]) == 0
+    expected = to_uint8(render(read_bundle(bundle_dir), [0.5, 0.3, 0.8]))
+    np.testing.assert_array_equal(read_png(out), expected)
+    assert "rbf/mrgb 56x40" in capsys.readouterr().out
+    adaptive = tmp_path / "a.png"
+    assert main(["relight", str(bundle_dir), "--light", "0.5", "0.3", "0.8", "-o", str(adaptive),
+                 "--kernel", "adaptive"]) == 0
+    assert np.abs(read_png(adaptive).astype(int) - expected).mean() > 0.5
+
+
+def test_relight_encodes_linear_bundles_for_display(tmp_path):
+    case = builders.build("ptm", "rgb", 18)
+    case.bundle.info.colorprofile = "RGB"
+    folder = write_bundle(tmp_path / "lin", case.bundle)
+    out = tmp_path / "r.png"
+    assert main(["relight", str(folder), "--light", "0", "0", "1", "-o", str(out)]) == 0
+    linear = np.clip(render(read_bundle(folder), [0, 0, 1]), 0, 255) / 255
+    np.testing.assert_array_equal(read_png(out), to_uint8(srgb_encode(linear) * 255))
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--light", "0", "0", "0", "-o", "r.png"], "--light 0.0 0.0 0.0: needs a non-zero"),
+        (["--light", "0", "0", "1", "-o", "r.jpg"], "must be a .png file"),
+    ],
+)
+def test_relight_bad_arguments_give_one_line_and_exit_2(bundle_dir, tmp_path, capsys, argv, message):
+    argv = [a if a not in ("r.png", "r.jpg") else str(tmp_path / a) for a in argv]
+    assert main(["relight", str(bundle_dir), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rtiflow relight: error: ") and message in err
+    assert not list(tmp_path.glob("r.*"))
+
+
+def test_relight_missing_bundle(tmp_path, capsys):
+    assert main(["relight", str(tmp_path / "nope"), "--light", "0", "0", "1", "-o", str(tmp_path / "r.png")]) == 2
+    assert "nope/info.json: no such file" in capsys.readouterr().err
+
+
+def make_inputs(folder: Path, bundle, lights, *, perturb=()):
+    """Write the bundle's own renders at ``lights`` as PNGs plus an .lp; perturb some images."""
+    folder.mkdir(parents=True)
+    names = []
+    for i, light in enumerate(lights):
+        image = to_uint8(render(bundle, light)).astype(np.int16)
+        if i in perturb:
+            image = np.clip(image + 25, 0, 255)
+        name = f"led-{i:03d}.png"
+        cv2.imwrite(str(folder / name), image.astype(np.uint8)[..., ::-1])
+        names.append(name)
+    write_lp(folder / "lights.lp", names, lights)
+    return names
+
+
+def test_evaluate_uses_the_recorded_holdout_and_writes_the_report(tmp_path, capsys):
+    case = builders.build("bilinear", "mrgb", 12)
+    lights = builders.dome(10)
+    case.bundle.info.extra = {"method": "bilinear", "holdout": {"every": 4, "indices": [3, 7]}}
+    folder = write_bundle(tmp_path / "bundle", case.bundle)
+    bundle = read_bundle(folder)
+    make_inputs(tmp_path / "in", bundle, lights, perturb={7})
+    report_dir = tmp_path / "report"
+    assert main(["evaluate", str(folder), str(tmp_path / "in"), "-o", str(report_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "in-sample" in out and "held out" in out and "led-007.png" in out
+    result = json.loads((report_dir / "quality.json").read_text())
+    rows = result["lights"]
+    assert [r["held_out"] for r in rows] == [i in (3, 7) for i in range(10)]
+    assert result["worst"] == 7 and rows[7]["psnr"] < 25
+    assert rows[0]["psnr"] is None  # identical images: infinite PSNR is written as null
+    assert result["in_sample"]["count"] == 8 and result["held_out"]["count"] == 2
+    assert result["input"]["lights"].endswith("lights.lp")
+    png = read_png(report_dir / "quality.png")
+    assert png.shape == (720, 1280, 3) and png.std() > 20
+
+
+def test_evaluate_holdout_option_when_the_bundle_records_none(tmp_path, capsys):
+    case = builders.build("ptm", "rgb", 18)
+    folder = write_bundle(tmp_path / "bundle", case.bundle)
+    make_inputs(tmp_path / "in", read_bundle(folder), builders.dome(9))
+    assert main(["evaluate", str(folder), str(tmp_path / "in"), "--holdout", "3", "-o", str(tmp_path / "r")]) == 0
+    result = json.loads((tmp_path / "r" / "quality.json").read_text())
+    assert [r["index"] for r in result["lights"] if r["held_out"]] == [2, 5, 8]
+
+
+def test_evaluate_bad_inputs_give_one_line_and_exit_2(tmp_path, capsys):
+    case = builders.build("ptm", "rgb", 9)
+    folder = write_bundle(tmp_path / "bundle", case.bundle)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["evaluate", str(folder), str(empty)]) == 2
+    assert "no .lp light file" in capsys.readouterr().err
+    small = tmp_path / "small"
+    small.mkdir()
+    cv2.imwrite(str(small / "a.png"), np.zeros((4, 4, 3), np.uint8))
+    write_lp(small / "l.lp", ["a.png"], [[0, 0, 1]])
+    assert main(["evaluate", str(folder), str(small), "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a.png: has shape (4, 4, 3)" in err
+    assert not (tmp_path / "r").exists()
+    assert main(["evaluate", str(folder), str(small), "--holdout", "1"]) == 2
+    assert "--holdout 1: must be an integer >= 2" in capsys.readouterr().err
+
+
+def test_evaluate_refuses_a_light_file_that_does_not_fit_the_bundle(tmp_path, capsys):
+    case = builders.build("ptm", "rgb", 9)
+    case.bundle.info.extra = {"fit_lights": 8, "holdout": {"every": 5, "indices": [4, 9]}}
+    folder = write_bundle(tmp_path / "bundle", case.bundle)
+    make_inputs(tmp_path / "in", read_bundle(folder), builders.dome(7))
+    assert main(["evaluate", str(folder), str(tmp_path / "in"), "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "was fitted on 8 lights with 2 held out" in err and "lists 7 lights" in err
