@@ -1,5 +1,86 @@
-"""Light calibration from reflective spheres, .lp and .dome files, dome profiles."""
+"""Light calibration from reflective spheres, .lp and .dome files, dome profiles.
 
-from calib.errors import CalibrationError
+The pipeline (:func:`calibrate`) finds chrome or black glossy spheres in a stack, fits their
+silhouettes, finds each frame's highlight, turns it into a light direction (orthographic or
+perspective camera) and, with two spheres or more, triangulates 3D light positions.
+Pixel coordinates are ``(row, col)``; lights are unit vectors in the dome frame (x image right,
+y image top, z toward the camera).
+"""
 
-__all__ = ["CalibrationError"]
+from calib.calibrate import Calibration, as_grey, calibrate, patch_gains
+from calib.combine import average_directions, intersect_rays
+from calib.direction import Camera, SphereGeometry, fit_cone, highlight_direction, sphere_geometry
+from calib.dome import DomeFile, format_dome, parse_dome, read_dome, spherical_positions, write_dome
+from calib.errors import (
+    CalibrationError,
+    CalibrationFileError,
+    ImageReadError,
+    SphereNotFoundError,
+    TooFewLightsError,
+)
+from calib.geometry import CurveFit, fit_circle, fit_ellipse
+from calib.highlight import FailedHighlight, Highlight, find_highlight
+from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
+from calib.lp import LightFile, LpFormatError, format_lp, parse_lp, read_lp, write_lp
+from calib.profile import (
+    DomeProfile,
+    add_profile_version,
+    profile_from_calibration,
+    profile_versions,
+    read_profile,
+)
+from calib.report import calibration_document, contact_sheet, contact_sheet_png
+from calib.sphere import Sphere, find_spheres, refine_sphere
+
+__all__ = [
+    "Calibration",
+    "CalibrationError",
+    "CalibrationFileError",
+    "Camera",
+    "CurveFit",
+    "DomeFile",
+    "DomeProfile",
+    "FailedHighlight",
+    "Highlight",
+    "ImageReadError",
+    "ImageStack",
+    "LightFile",
+    "LpFormatError",
+    "Sphere",
+    "SphereGeometry",
+    "SphereNotFoundError",
+    "TooFewLightsError",
+    "add_profile_version",
+    "as_grey",
+    "average_directions",
+    "calibrate",
+    "calibration_document",
+    "contact_sheet",
+    "contact_sheet_png",
+    "find_highlight",
+    "find_spheres",
+    "fit_circle",
+    "fit_cone",
+    "fit_ellipse",
+    "format_dome",
+    "format_lp",
+    "highlight_direction",
+    "intersect_rays",
+    "led_indices",
+    "list_images",
+    "parse_dome",
+    "parse_lp",
+    "patch_gains",
+    "profile_from_calibration",
+    "profile_versions",
+    "read_dome",
+    "read_image",
+    "read_lens",
+    "read_lp",
+    "read_profile",
+    "refine_sphere",
+    "spherical_positions",
+    "sphere_geometry",
+    "write_dome",
+    "write_lp",
+]

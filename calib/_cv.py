@@ -111,6 +111,11 @@ def draw_cross(image, center_rc, size, colour, thickness=1) -> None:
         cv2.line(image, _xy(start), _xy(end), colour, thickness, cv2.LINE_AA, 4)
 
 
+def draw_line(image, start_rc, end_rc, colour, thickness=1) -> None:
+    """Draw a line segment in place."""
+    cv2.line(image, _xy(start_rc), _xy(end_rc), colour, thickness, cv2.LINE_AA, 4)
+
+
 def put_text(image, text: str, origin_rc, colour, scale: float = 0.4) -> None:
     """Write text in place with its baseline starting at ``origin_rc``."""
     cv2.putText(image, text, (int(origin_rc[1]), int(origin_rc[0])), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)

@@ -36,7 +36,7 @@ from calib.combine import average_directions, intersect_rays
 from calib.direction import Camera, SphereGeometry, highlight_direction, sphere_geometry
 from calib.errors import CalibrationError, SphereNotFoundError, TooFewLightsError
 from calib.highlight import FailedHighlight, Highlight, find_highlight
-from calib.sphere import Sphere, find_spheres, refine_sphere
+from calib.sphere import Sphere, find_spheres, fit_silhouette
 
 #: Side of a contact-sheet tile, pixels.
 THUMBNAIL = 128
@@ -89,6 +89,8 @@ class Calibration:
         Object-plane pixel size, when known (positions in mm then).
     thumbnails : tuple of tuple of Thumbnail
         ``thumbnails[i][s]`` for the contact sheet.
+    gains : ndarray of shape (N,) or None
+        Relative LED intensities from a white patch (see :func:`patch_gains`), when one was given.
     """
 
     names: tuple[str, ...]
@@ -108,6 +110,7 @@ class Calibration:
     rejected: dict
     pixel_size_mm: float | None
     thumbnails: tuple
+    gains: np.ndarray | None = None
 
     @property
     def valid(self) -> np.ndarray:
@@ -147,6 +150,26 @@ def as_grey(image) -> np.ndarray:
     return np.asarray(image, np.float32)
 
 
+def patch_gains(patch_means, directions, *, min_cosine: float = 0.1) -> np.ndarray:
+    """Relative light intensities from a flat white (Lambertian) patch's mean brightness.
+
+    ``gain = mean / cos(incidence)``, divided by the median over the lights, so 1 is a typical
+    light; lights that graze the patch (cosine below ``min_cosine``) or have no direction get NaN.
+
+    Examples
+    --------
+    >>> patch_gains([0.9, 0.45, 0.6], [[0, 0, 1], [0.8, 0, 0.6], [0, 0, 1]]).round(3).tolist()
+    [1.2, 1.0, 0.8]
+    """
+    means = np.asarray(patch_means, np.float64)
+    directions = np.asarray(directions, np.float64)
+    cos = directions[:, 2] / np.linalg.norm(directions, axis=1)
+    raw = np.where(np.isfinite(cos) & (cos >= min_cosine), means / np.where(cos > 0, cos, 1.0), np.nan)
+    if not np.isfinite(raw).any():
+        return raw
+    return raw / np.nanmedian(raw)
+
+
 def _user_sphere(spec) -> Sphere:
     if isinstance(spec, Sphere):
         return spec
@@ -177,16 +200,14 @@ def _detect(frames, count, detect_size, report, shape_of):
     return [Sphere((s.center[0] * factor + offset, s.center[1] * factor + offset), s.radius * factor) for s in found]
 
 
-def _thumbnail(crop, sphere_crop) -> Thumbnail:
+def _thumbnail(crop, origin) -> Thumbnail:
+    """A square-ish display copy of a crop, brightened (square root) to show the silhouette."""
     h, w = crop.shape
-    scale = THUMBNAIL / max(h, w)
+    scale = min(1.0, THUMBNAIL / max(h, w))
     shown = _cv.resize_area(crop, (max(1, round(h * scale)), max(1, round(w * scale)))) if scale < 1 else crop
-    scale = shown.shape[0] / h
-    inside = crop[max(0, int(sphere_crop.center[0]) - 3) : int(sphere_crop.center[0]) + 4]
-    top = max(float(np.percentile(crop, 99.5)), 1e-3)
-    del inside
+    top = max(float(crop.max()), 1e-3)
     display = np.sqrt(np.clip(shown / top, 0, 1)) * 255
-    return Thumbnail(display.astype(np.uint8), (0, 0), float(scale))
+    return Thumbnail(display.astype(np.uint8), (int(origin[0]), int(origin[1])), shown.shape[0] / h)
 
 
 def calibrate(
@@ -200,6 +221,7 @@ def calibrate(
     min_lights: int = 3,
     max_radius: float = 0.92,
     detect_size: int = 1024,
+    white_patch: tuple[int, int, int, int] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Calibration:
     """Calibrate the light of every frame from the reflective spheres it shows.
@@ -226,6 +248,8 @@ def calibrate(
         Highlights farther out than this fraction of the radius are rejected (rim).
     detect_size : int
         Frames are reduced to about this size to find the spheres.
+    white_patch : (row0, col0, row1, col1), optional
+        A flat white matte area; its brightness per frame gives the lights' gains.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame read.
 
@@ -276,6 +300,11 @@ def calibrate(
     guesses = given if given is not None else _detect(frames, count, detect_size, report, shape_of)
     crops = [[] for _ in guesses]
     boxes = []
+    patch_means = []
+    if white_patch is not None:
+        r0, c0, r1, c1 = (int(v) for v in white_patch)
+        if not (0 <= r0 < r1 and 0 <= c0 < c1):
+            raise ValueError(f"white_patch must be (row0, col0, row1, col1) with row0 < row1, col0 < col1, not {white_patch}")
     for i in range(count):
         grey = shape_of(i, as_grey(frames[i]))
         if i == 0:
@@ -288,6 +317,12 @@ def calibrate(
                 boxes.append(sphere.box(grey.shape, margin=1.3))
         for s, (r0, c0, r1, c1) in enumerate(boxes):
             crops[s].append(grey[r0:r1, c0:c1].astype(np.float16))
+        if white_patch is not None:
+            r0, c0, r1, c1 = (int(v) for v in white_patch)
+            patch = grey[r0:r1, c0:c1]
+            if patch.size == 0:
+                raise CalibrationError(f"white_patch {white_patch} lies outside the {grey.shape[1]}x{grey.shape[0]} frame")
+            patch_means.append(float(patch.mean()))
         report()
     image_shape = shape[0]
     final, geometries, medians, stacks, kept_boxes, dropped = [], [], [], [], [], []
@@ -296,16 +331,16 @@ def calibrate(
         local = guess.shifted(-r0, -c0)
         sphere = guess
         if refine or guess.source == "auto":
-            try:
-                fitted = refine_sphere(stack.max(axis=0), local.center, local.radius,
-                                       source="user-refined" if guess.source == "user" else guess.source)
+            fitted = fit_silhouette(stack.max(axis=0), np.median(stack, axis=0), local.center, local.radius,
+                                    source="user-refined" if guess.source == "user" else guess.source,
+                                    search=0.15 if guess.source == "user" else 0.1)
+            if fitted is not None:
                 moved = np.hypot(fitted.center[0] - local.center[0], fitted.center[1] - local.center[1])
                 if guess.source != "user" or (moved < 0.15 * guess.radius and abs(fitted.radius - guess.radius) < 0.15 * guess.radius):
                     sphere = fitted.shifted(r0, c0)
-            except SphereNotFoundError:
-                if guess.source == "auto":
-                    dropped.append("a sphere whose silhouette could not be fitted")
-                    continue
+            elif guess.source == "auto":
+                dropped.append(f"the silhouette at row {guess.center[0]:.0f}, col {guess.center[1]:.0f} could not be fitted")
+                continue
         if not sphere.inside_frame(image_shape):
             if guess.source.startswith("user"):
                 raise SphereNotFoundError(
@@ -331,7 +366,7 @@ def calibrate(
         local = sphere.shifted(-r0, -c0)
         for i in range(count):
             found = find_highlight(stack[i], local, median=median, max_radius=max_radius)
-            thumbs[i][s] = _thumbnail(stack[i], local)
+            thumbs[i][s] = _thumbnail(stack[i], (r0, c0))
             if found:
                 position = (found.position[0] + r0, found.position[1] + c0)
                 light, point = highlight_direction(geometry, position, camera, image_shape)
@@ -341,7 +376,8 @@ def calibrate(
                     found = Highlight(position, found.peak, found.contrast, found.area, found.saturated,
                                       found.sigma, found.radius_fraction)
                     directions[s, i], points[s, i] = light, point
-                    weights[s, i] = geometry.radius**2 / (found.sigma**2 + sphere.rms**2 / max(1, len(sphere.edge_points)) + 0.05**2)
+                    fit = 0.0 if not np.isfinite(sphere.rms) else sphere.rms**2 / max(1, len(sphere.edge_points))
+                    weights[s, i] = geometry.radius**2 / (found.sigma**2 + fit + 0.05**2)
             highlights[i][s] = found
     mean, spread = average_directions(directions, weights)
     positions = residuals = angles = None
@@ -386,4 +422,5 @@ def calibrate(
         rejected=rejected,
         pixel_size_mm=pixel_size_mm,
         thumbnails=tuple(tuple(t) for t in thumbs),
+        gains=patch_gains(patch_means, final_dirs) if white_patch is not None else None,
     )

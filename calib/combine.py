@@ -10,8 +10,8 @@ Examples
 >>> np.round(positions, 6).tolist(), float(np.round(residual[0], 9))
 ([[10.0, 20.0, 100.0]], 0.0)
 >>> mean, spread = average_directions(rays, np.ones((2, 1)))
->>> bool(np.isclose(np.linalg.norm(mean[0]), 1.0)), bool(spread[0] > 30)
-(True, True)
+>>> bool(np.isclose(np.linalg.norm(mean[0]), 1.0)), round(float(spread[0]), 1)
+(True, 17.0)
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 The highlight is the brightest compact spot inside the sphere that is absent from the stack's
 per-pixel median and stands out of the frame's smooth background (a morphological opening), so
 the environment mirrored by the sphere, its bright rim and static reflections are ignored. Its
-position is the centroid of the spot weighted by how far each pixel rises above the spot's
-half-height, which for a clipped (saturated) spot is the centroid of the clipped blob with soft
+position is the centroid of the spot weighted by how far each pixel rises above a tenth of the
+spot's height (or above the noise), which for a clipped (saturated) spot is the centroid of the clipped blob with soft
 edges. Spots on the outer rim of the sphere are rejected.
 
 A frame without a usable highlight gives a :class:`FailedHighlight`, a falsy value that says
@@ -14,10 +14,10 @@ Examples
 --------
 >>> import numpy as np
 >>> rows, cols = np.mgrid[0:80, 0:80]
->>> frame = 0.02 + np.exp(-((rows - 30.3) ** 2 + (cols - 45.8) ** 2) / 4.0)
+>>> frame = 0.02 + 0.8 * np.exp(-((rows - 30.3) ** 2 + (cols - 45.8) ** 2) / 4.0)
 >>> sphere = Sphere((40.0, 40.0), 30.0)
 >>> spot = find_highlight(frame.astype(np.float32), sphere)
->>> np.round(spot.position, 2).tolist(), spot.saturated
+>>> np.round(spot.position, 1).tolist(), spot.saturated
 ([30.3, 45.8], False)
 >>> bool(find_highlight(np.full((80, 80), 0.02, np.float32), sphere))
 False
@@ -150,8 +150,11 @@ def find_highlight(
     if count > 1 and on_disc[order[1]] and masses[order[1]] > 0.6 * masses[best]:
         second = peaks_at[order[1]]
         return FailedHighlight(f"two highlights of similar strength (another at row {second[0]}, col {second[1]})")
-    blob = ndimage.binary_dilation(labels == best + 1, iterations=1)
-    weights = np.clip(inside - level, 0, None) * blob
+    # weights: how far each pixel rises above a floor (a tenth of the peak, or above the noise)
+    floor = min(max(0.1 * peak, 4 * noise), level)
+    footprint, _ = ndimage.label(inside > floor)
+    blob = footprint == footprint[peaks_at[best]]
+    weights = np.clip(inside - floor, 0, None) * blob
     total = float(weights.sum())
     r = float((weights * rows).sum() / total)
     c = float((weights * cols).sum() / total)

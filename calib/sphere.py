@@ -246,38 +246,36 @@ def _spots(frame, median, size):
     return centroids[order], np.asarray(peaks)[order]
 
 
-def _meeting_point(image, start, window, spread):
-    """Robust least-squares point where the strong edges' normal lines meet, near ``start``."""
-    r0 = max(0, int(start[0] - window))
-    c0 = max(0, int(start[1] - window))
-    crop = _cv.gaussian_blur(image[r0 : int(start[0] + window) + 1, c0 : int(start[1] + window) + 1], 1.0)
+def _vote_center(image, start, r_min, r_max):
+    """The centre most edge normals point at (gradient Hough), searched around ``start``."""
+    window = int(np.ceil(r_max + 2))
+    r0 = max(0, int(start[0]) - window)
+    c0 = max(0, int(start[1]) - window)
+    crop = _cv.gaussian_blur(image[r0 : int(start[0]) + window + 1, c0 : int(start[1]) + window + 1], 1.0)
     gr, gc = np.gradient(crop)
     mag = np.hypot(gr, gc)
     if mag.max() <= 0:
         return np.asarray(start, float)
-    rows, cols = np.nonzero(mag > np.percentile(mag, 85))
-    weights = mag[rows, cols]
-    normals = np.stack([gr[rows, cols], gc[rows, cols]], axis=1) / weights[:, None]
-    points = np.stack([rows + r0, cols + c0], axis=1).astype(float)
-    perp = np.stack([normals[:, 1], -normals[:, 0]], axis=1)
-    offsets = (perp * points).sum(axis=1)
-    center = np.asarray(start, float)
-    keep = np.abs(perp @ center - offsets) < max(5.0, spread)
-    if keep.sum() < 10:
-        return center
-    perp, offsets, weights = perp[keep], offsets[keep], weights[keep]
-    scale = max(2.0, spread / 3)
-    for _ in range(40):
-        w = weights / (1.0 + ((perp @ center - offsets) / scale) ** 2)
-        a = (perp[:, :, None] * perp[:, None, :] * w[:, None, None]).sum(axis=0)
-        b = (perp * (offsets * w)[:, None]).sum(axis=0)
-        new = np.linalg.solve(a + 1e-9 * np.eye(2), b)
-        scale = max(0.5, scale * 0.8)
-        moved = np.hypot(*(new - center))
-        center = new
-        if moved < 1e-3:
-            break
-    return center
+    rows, cols = np.nonzero(mag > np.percentile(mag, 80))
+    if len(rows) > 40000:
+        pick = np.random.default_rng(0).choice(len(rows), 40000, replace=False)
+        rows, cols = rows[pick], cols[pick]
+    unit_r, unit_c = gr[rows, cols] / mag[rows, cols], gc[rows, cols] / mag[rows, cols]
+    radii = np.arange(max(1.0, r_min), r_max + 1, 1.0)
+    accumulator = np.zeros(crop.shape, np.float64)
+    weight = np.sqrt(mag[rows, cols])
+    for sign in (1.0, -1.0):
+        vr = np.rint(rows[:, None] + sign * unit_r[:, None] * radii[None, :]).astype(np.int64)
+        vc = np.rint(cols[:, None] + sign * unit_c[:, None] * radii[None, :]).astype(np.int64)
+        ok = (vr >= 0) & (vr < crop.shape[0]) & (vc >= 0) & (vc < crop.shape[1])
+        np.add.at(accumulator, (vr[ok], vc[ok]), np.broadcast_to(weight[:, None], ok.shape)[ok])
+    accumulator = _cv.gaussian_blur(accumulator.astype(np.float32), 1.5)
+    # only centres near the highlights count (within the search radius of the start)
+    rr, cc = np.mgrid[0 : crop.shape[0], 0 : crop.shape[1]]
+    near = np.hypot(rr + r0 - start[0], cc + c0 - start[1]) <= max(r_min, 3.0)
+    accumulator = np.where(near, accumulator, 0.0)
+    peak = np.unravel_index(int(np.argmax(accumulator)), accumulator.shape)
+    return np.array([peak[0] + r0, peak[1] + c0], float)
 
 
 def _ring_radius(image, center, r_min, r_max):
@@ -294,13 +292,45 @@ def _ring_radius(image, center, r_min, r_max):
     deriv = np.abs(np.gradient(profiles, axis=1))
     deriv = ndimage.maximum_filter1d(deriv, 5, axis=1)
     deriv = np.where(inside, deriv, 0.0)
-    support = np.percentile(deriv, 35, axis=0)
+    support = np.percentile(deriv, 50, axis=0)
     floor = np.median(support) + 1e-9
     peaks = [
         i for i in range(2, len(radii) - 2)
         if support[i] >= support[i - 2 : i + 3].max() and support[i] > 4 * floor and support[i] > 0.08 * support.max()
     ]
     return float(radii[peaks[-1]]) if peaks else None
+
+
+def _log_image(image):
+    """A logarithmic copy, so faint silhouettes in dark images show as well as bright ones."""
+    floor = max(float(np.percentile(image, 1)), 2.0 / 255)
+    return np.log(np.clip(image, 0, None) + floor).astype(np.float32)
+
+
+def fit_silhouette(maximum, median, center, radius, *, source: str = "auto", search: float = 0.1) -> Sphere | None:
+    """Refine a sphere guess on the stack's per-pixel maximum, else on log images of the
+    median and the maximum (for faint silhouettes in dark images); None when none fits well.
+
+    See :func:`refine_sphere` and :func:`good_fit`.
+    """
+    for image in (maximum, _log_image(median), _log_image(maximum)):
+        try:
+            sphere = refine_sphere(image, tuple(center), radius, source=source, search=search)
+        except SphereNotFoundError:
+            continue
+        if good_fit(sphere, radius):
+            return sphere
+    return None
+
+
+def good_fit(sphere: Sphere, expected: float) -> bool:
+    """Whether a refined silhouette is trustworthy: edges on most of it, a small residual."""
+    count = int(np.clip(2 * np.pi * sphere.radius, 90, 1440))
+    return (
+        len(sphere.edge_points) >= 0.4 * count
+        and sphere.rms <= max(0.35, 0.006 * sphere.radius)
+        and abs(sphere.radius - expected) <= 0.12 * expected
+    )
 
 
 def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None) -> tuple[Sphere, ...]:
@@ -338,6 +368,7 @@ def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None)
         raise SphereNotFoundError(f"no sphere found: the {n} frames are dark (brightest value {brightest:.3f} of 1)")
     median = np.median(frames, axis=0)
     maximum = frames.max(axis=0)
+    contrast = _log_image(median)
     size = max(7, int(0.08 * min(h, w)))
     spots, owners = [], []
     for index, frame in enumerate(frames):
@@ -362,16 +393,14 @@ def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None)
         pts = spots[members]
         start = np.median(pts, axis=0)
         spread = max(3.0, float(np.percentile(np.hypot(*(pts - start).T), 95)))
-        window = min(5 * spread + 10, 0.5 * max(h, w))
-        center = _meeting_point(median, start, window, spread)
+        limit = min(6 * spread + 10, 0.5 * max(h, w))
+        center = _vote_center(contrast, start, 1.05 * spread + 1, limit)
         reach = float(np.max(np.hypot(*(pts - center).T)))
-        limit = min(5 * spread + 10, 0.5 * max(h, w))
-        radius = _ring_radius(median, center, 1.08 * reach + 1, max(limit, 1.5 * reach + 4))
+        radius = _ring_radius(contrast, center, 1.08 * reach + 1, max(limit, 1.5 * reach + 4))
         if radius is None:
             continue
-        try:
-            sphere = refine_sphere(maximum, tuple(center), radius, search=0.1)
-        except SphereNotFoundError:
+        sphere = fit_silhouette(maximum, median, center, radius)
+        if sphere is None:
             continue
         if np.max(np.hypot(*(pts - np.asarray(sphere.center)).T)) > 0.97 * sphere.radius:
             continue

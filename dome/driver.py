@@ -129,12 +129,13 @@ class Dome:
         dome = cls(transport, codec=codec, timeout=timeout, retries=retries,
                    on_exchange=on_exchange, reopen=reopen)
         try:
-            dome.handshake(ready_timeout=ready_timeout)
+            dome.recover(timeout=ready_timeout)  # handshake; reopens if the port drops meanwhile
             if watchdog_ms is not None:
                 dome.set_watchdog(watchdog_ms)
         except BaseException:
-            transport.close()
+            dome._transport.close()
             raise
+        dome._resets = 0  # a boot banner while opening is no reset
         return dome
 
     # -- properties ------------------------------------------------------------------------------

@@ -145,6 +145,8 @@ def inspect_frame(path, *, expected_size: tuple[int, int] | None = None,
             data = path.read_bytes()
         except OSError as exc:
             raise FrameError("missing", f"{path}: cannot be read ({exc})") from None
+    if suffix in (".dng", ".tif", ".tiff") and data[:4] not in (b"II*\x00", b"MM\x00*"):
+        raise FrameError("unreadable", f"{path}: not a TIFF/DNG file")
     if suffix in (".dng", ".tif", ".tiff") and not tiff_complete(data):
         raise FrameError("truncated", f"{path}: image data runs past the end of the file "
                                       f"({len(data)} bytes: still being written or cut short)")

@@ -542,13 +542,24 @@ class CaptureSequencer:
         self.dome.ping()
 
     def _recover(self, exc: DomeConnectionError) -> None:
-        self.counts["recoveries"] += 1
-        self._journal.append("link-error", error=type(exc).__name__, message=str(exc))
-        if self.counts["recoveries"] > self.settings.max_recoveries:
-            raise CaptureError(f"gave up after {self.settings.max_recoveries} link recoveries: {exc}")
-        info = self.dome.recover(timeout=self.settings.reconnect_timeout_s)
-        self._journal.append("link-recovered", model=info.model, resets=self.dome.resets)
-        self.dome.all_off()
+        """Bring the link back (handshake, reopen) and the dome to all-off.
+
+        A dome that stays away longer than ``reconnect_timeout_s`` ends the run (resumable).
+        """
+        while True:
+            self.counts["recoveries"] += 1
+            self._journal.append("link-error", error=type(exc).__name__, message=str(exc))
+            if self.counts["recoveries"] > self.settings.max_recoveries:
+                raise CaptureError(f"gave up after {self.settings.max_recoveries} link "
+                                   f"recoveries: {exc}") from exc
+            info = self.dome.recover(timeout=self.settings.reconnect_timeout_s)
+            try:
+                self.dome.all_off()
+            except DomeConnectionError as again:  # a new fault right away: once more
+                exc = again
+                continue
+            self._journal.append("link-recovered", model=info.model, resets=self.dome.resets)
+            return
 
     def _guard(self, action: Callable[[], object], *, recover: bool = True):
         """Run one dome action, recovering from link errors (a few tries)."""

@@ -57,6 +57,9 @@ DEFAULT_RATES = {"drop-reply": 0.06, "garbage": 0.06, "slow-reply": 0.05, "reset
 #: At most this many of a kind per simulator lifetime (so a session always ends).
 DEFAULT_LIMITS = {"reset": 3, "unplug": 2}
 
+#: Device folders of the simulators of this process that are started and not yet stopped.
+RUNNING: set[str] = set()
+
 
 class Simulator:
     """A simulated dome on a pty, as a context manager returning the device path.
@@ -130,9 +133,14 @@ class Simulator:
         if self._thread is not None:
             raise RuntimeError("simulator already started")
         self._dir = Path(tempfile.mkdtemp(prefix="rtiflow-dome-"))
-        self._plug(time.monotonic())
-        self._thread = threading.Thread(target=self._run, name="rtiflow-dome-sim", daemon=True)
-        self._thread.start()
+        RUNNING.add(str(self._dir))
+        try:
+            self._plug(time.monotonic())
+            self._thread = threading.Thread(target=self._run, name="rtiflow-dome-sim", daemon=True)
+            self._thread.start()
+        except BaseException:
+            self.stop()
+            raise
         return self.path
 
     def stop(self) -> None:
@@ -143,6 +151,7 @@ class Simulator:
         self._unplug_fds()
         if self._dir is not None:
             shutil.rmtree(self._dir, ignore_errors=True)
+            RUNNING.discard(str(self._dir))
 
     def __enter__(self) -> str:
         return self.start()

@@ -27,6 +27,13 @@ import serial
 
 from dome.errors import DomeDisconnectedError, DomePortError
 
+try:  # pyserial's POSIX backend lets termios.error (not an OSError) escape from flush()
+    import termios
+
+    _LINK_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError, termios.error)
+except ImportError:  # pragma: no cover - Windows
+    _LINK_ERRORS = (serial.SerialException, OSError)
+
 __all__ = ["SerialTransport", "Transport", "open_transport"]
 
 log = logging.getLogger(__name__)
@@ -44,7 +51,7 @@ class Transport(abc.ABC):
         log.debug("WRITE %r", data)
         try:
             self._write(bytes(data))
-        except (serial.SerialException, OSError) as exc:
+        except _LINK_ERRORS as exc:
             raise DomeDisconnectedError(f"write to {self.name} failed: {exc}") from exc
 
     def read_line(self, terminator: bytes, *, timeout: float, max_len: int = 256) -> bytes | None:
@@ -67,7 +74,7 @@ class Transport(abc.ABC):
                 return None
             try:
                 chunk = self._read_some(min(left, 0.05))
-            except (serial.SerialException, OSError) as exc:
+            except _LINK_ERRORS as exc:
                 raise DomeDisconnectedError(f"read from {self.name} failed: {exc}") from exc
             if not chunk and self._nothing_coming():
                 return None
@@ -78,7 +85,7 @@ class Transport(abc.ABC):
         self._buffer.clear()
         try:
             self._reset_input()
-        except (serial.SerialException, OSError) as exc:
+        except _LINK_ERRORS as exc:
             raise DomeDisconnectedError(f"flush of {self.name} failed: {exc}") from exc
 
     @property
@@ -164,7 +171,7 @@ class SerialTransport(Transport):
     def close(self) -> None:
         try:
             self._serial.close()
-        except (serial.SerialException, OSError):  # closing a vanished device
+        except _LINK_ERRORS:  # closing a vanished device
             pass
 
 

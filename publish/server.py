@@ -295,7 +295,7 @@ def serve_site(site_dir, *, port: int = 0) -> Iterator[tuple[http.server.Threadi
         The running server and its base URL, ``http://127.0.0.1:<port>/``.
     """
     server = make_server(site_dir, port=port)
-    thread = threading.Thread(target=server.serve_forever, name="rtiflow-serve", daemon=True)
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, name="rtiflow-serve", daemon=True)
     thread.start()
     try:
         yield server, f"http://127.0.0.1:{server.server_address[1]}/"

@@ -211,7 +211,9 @@ def _remove_leftovers(site: Path, root: Path, object_id: str) -> None:
         if entry.name.startswith((".tmp-", ".trash-")):
             shutil.rmtree(entry, ignore_errors=True)
     for entry in site.iterdir():
-        if entry.name.startswith(f".{object_id}.link-") and entry.is_symlink():
+        stale_link = entry.name.startswith(f".{object_id}.link-") and entry.is_symlink()
+        stale_page = entry.name.startswith((".index.html.tmp-", ".site.css.tmp-")) and entry.is_file()
+        if stale_link or stale_page:
             with contextlib.suppress(OSError):
                 entry.unlink()
 

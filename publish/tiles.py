@@ -10,9 +10,9 @@ Tile ``(c, r)`` covers ``[max(0, cT−o), min(w, (c+1)T+o))`` in x, the same in 
 Tiles are RGB 4:4:4 JPEGs (Adobe transform 0, no YCbCr conversion, no chroma subsampling, no
 ICC profile, no EXIF): they hold coefficients, not colours, like the flat planes.
 
-Memory stays bounded: a level is written tile by tile straight from its source, and the next
-level is computed in bands of rows, so at most one level and the next (a quarter of it) are held
-at once; the full-resolution level is read from the decoded plane without a copy.
+Memory stays bounded: a plane is decoded once, each level is written tile by tile straight from
+it, and the next level is computed in bands of rows, so at most one level and the next (a
+quarter of it) are held at once, plus a few MiB of bands.
 
 Examples
 --------
@@ -24,7 +24,6 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -40,8 +39,8 @@ __all__ = [
     "tile_image_file",
 ]
 
-#: Bytes of scratch memory one band of :func:`downsample_half` may use.
-BAND_BYTES = 16 << 20
+#: Bytes of scratch memory one band of :func:`downsample_half` may use (about).
+BAND_BYTES = 4 << 20
 
 
 def _check_size(width, height, tile_size) -> tuple[int, int, int]:
@@ -167,7 +166,7 @@ def downsample_half(image) -> np.ndarray:
     out = np.empty((oh, ow, channels), np.uint8)
     xs = np.arange(ow)
     taps = [np.clip(2 * xs + d, 0, w - 1) for d in (-1, 0, 1, 2)]
-    band = max(1, BAND_BYTES // max(1, 2 * w * channels * 6))
+    band = max(1, BAND_BYTES // max(1, w * channels * 2 * 12))  # ~12 uint16 rows of scratch per output row
     for y0 in range(0, oh, band):
         y1 = min(oh, y0 + band)
         r0, r1 = max(0, 2 * y0 - 1), min(h, 2 * y1 + 1)
@@ -261,17 +260,21 @@ def write_pyramid(
     return dzi
 
 
-@contextlib.contextmanager
-def _open_large(path: Path):
+def _decode(path: Path) -> Image.Image:
+    """Decode an image file with Pillow, RGB, EXIF orientation ignored (planes hold coefficients).
+
+    Pillow holds RGB as 4 bytes per pixel; OpenCV would need two 3-byte copies while decoding,
+    and a numpy copy of Pillow's image would add a third. The levels are read from Pillow's
+    image band by band instead.
+    """
     old = Image.MAX_IMAGE_PIXELS
     Image.MAX_IMAGE_PIXELS = None  # our own planes, whose size info.json announced
     try:
-        with Image.open(path) as image:
-            Image.MAX_IMAGE_PIXELS = old
-            image.load()
-            yield image if image.mode == "RGB" else image.convert("RGB")
+        image = Image.open(path)
     finally:
         Image.MAX_IMAGE_PIXELS = old
+    image.load()
+    return image if image.mode == "RGB" else image.convert("RGB")
 
 
 def tile_image_file(
@@ -286,8 +289,9 @@ def tile_image_file(
 ) -> Path:
     """Decode the image file ``path`` and write it as a DeepZoom pyramid in ``folder``.
 
-    The decoded image is used in place (no numpy copy of the full level), so the peak memory is
-    about 1.3 times the decoded plane (3 bytes per pixel).
+    The image is decoded once and used in place: the peak memory is about 1.8 times the plane's
+    size at 3 bytes per pixel (Pillow's 4-byte pixels, the next level, and the bands of
+    :func:`downsample_half`), whatever the plane's size.
 
     Parameters
     ----------
@@ -314,13 +318,12 @@ def tile_image_file(
     'plane_0.dzi'
     """
     path = Path(path)
-    with _open_large(path) as image:
-        return write_pyramid(
-            image,
-            folder,
-            name or path.stem,
-            tile_size=tile_size,
-            overlap=overlap,
-            quality=quality,
-            progress=progress,
-        )
+    return write_pyramid(
+        _decode(path),
+        folder,
+        name or path.stem,
+        tile_size=tile_size,
+        overlap=overlap,
+        quality=quality,
+        progress=progress,
+    )

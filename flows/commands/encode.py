@@ -10,7 +10,7 @@ Examples
 --------
 >>> import argparse
 >>> parser = argparse.ArgumentParser(prog="rtiflow")
->>> register(parser.add_subparsers(dest="command"))
+>>> _ = register(parser.add_subparsers(dest="command"))
 >>> args = parser.parse_args(["encode", "in", "-o", "out", "--method", "ycc", "--ycc-planes", "6,6"])
 >>> args.method, parse_ycc_planes(args.ycc_planes)
 ('ycc', (6, 6))

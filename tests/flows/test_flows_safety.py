@@ -105,10 +105,9 @@ def light_then_die(port: str, led: int, crash: bool) -> None:
     # An LED is lit and the port let go without switching it off (the way a driver that lost
     # the link on its way out leaves the dome), then the run fails or crashes.
     transport = SerialTransport(port)
-    while not (transport.read_line(b"\n", timeout=3.0) or b"").startswith(b"READY"):
-        pass  # wait for the boot banner
-    transport.write(b"1 ON %d 200\n" % led)
-    assert (transport.read_line(b"\n", timeout=2.0) or b"").startswith(b"1 OK")
+    dome = Dome(transport)
+    dome.handshake()
+    dome.led_on(led, level=200)
     transport.close()
     if crash:
         raise KeyboardInterrupt  # Prefect marks the run Crashed
@@ -128,13 +127,19 @@ def test_hooks_switch_the_dome_off(crash):
         simulator.stop()
 
 
+def no_hook(flow, flow_run, state) -> None:
+    """A hook that does nothing (``with_options`` keeps the old hooks when given [])."""
+
+
 def test_without_the_hook_the_led_stays_lit():
     """Guard against a vacuous test: the same run without hooks leaves LED 5 on."""
     simulator = Simulator(leds=16)
     simulator.start()
     try:
         with pytest.raises(ValueError):
-            light_then_die.with_options(on_failure=[], on_crashed=[])(simulator.path, 5, False)
+            light_then_die.with_options(on_failure=[no_hook], on_crashed=[no_hook])(
+                simulator.path, 5, False
+            )
         assert simulator.firmware.lit == {5: 200}
     finally:
         simulator.stop()

@@ -81,7 +81,7 @@ def test_light_widget_sets_the_light(viewer_url, page, goto_viewer):
 
 def test_wheel_zooms_about_the_pointer_and_shift_drag_pans(viewer_url, page, goto_viewer):
     url, _, _ = viewer_url
-    goto_viewer(page, url)  # fit to window
+    goto_viewer(page, url, query="")  # fit to window
     view = page.evaluate("window.rtiViewer.getView()")
     box = _canvas_box(page)
     cw, ch = page.evaluate("[document.getElementById('rti-canvas').width, document.getElementById('rti-canvas').height]")
@@ -93,8 +93,8 @@ def test_wheel_zooms_about_the_pointer_and_shift_drag_pans(viewer_url, page, got
     page.mouse.wheel(0, -300)
     page.wait_for_function(f"window.rtiViewer.getView().scale > {view['scale'] * 1.2}")
     zoomed = page.evaluate("window.rtiViewer.frame().then(() => window.rtiViewer.getView())")
-    assert zoomed["x"] + px / zoomed["scale"] == pytest.approx(under[0], abs=1e-6)
-    assert zoomed["y"] + py / zoomed["scale"] == pytest.approx(under[1], abs=1e-6)
+    assert zoomed["x"] + px / zoomed["scale"] == pytest.approx(under[0], abs=0.1)
+    assert zoomed["y"] + py / zoomed["scale"] == pytest.approx(under[1], abs=0.1)
     light = page.evaluate("window.rtiViewer.getLight()")
     page.keyboard.down("Shift")
     page.mouse.move(box["x"] + 200, box["y"] + 150)

@@ -1,0 +1,178 @@
+"""Encoder speed and memory against the floor of merely decoding the input JPEGs.
+
+Synthetic stacks of 48 lights (a textured relief under each light, written as q95 JPEGs in a
+temporary folder) at 1024², 2048² and, with ``--big``, 4096². For each size three child
+processes run, so each has its own peak RSS (``ru_maxrss`` from ``wait4``):
+
+- ``decode``: read the 48 JPEGs with the encoder's reader on ``--workers`` threads and drop them
+  (the floor: no encoder can be faster than decoding its input once);
+- ``encode rbf18`` and ``encode bilinear18``: the whole ``encode_folder_to`` (decode into the pixel
+  stack, fit, project, quantise, write the plane JPEGs), with the time of each stage.
+
+Run ``python benchmarks/bench_encode_speed.py [--big]``; it writes
+``benchmarks/results/encode_speed.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+NLIGHTS = 48
+
+
+def dome(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - i / n * (1 - np.sin(np.radians(15)))
+    r = np.sqrt(1 - z * z)
+    phi = i * np.pi * (3 - np.sqrt(5))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+
+
+def write_stack(folder: Path, size: int) -> list[Path]:
+    """Write 48 JPEGs of a textured relief, one per light, built a band of rows at a time."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    tile = cv2.GaussianBlur(rng.normal(size=(512, 512)).astype(np.float32), (0, 0), 2.0)
+    reps = size // 512
+    texture = np.tile(tile, (reps, reps))
+    y, x = np.mgrid[0:size, 0:size].astype(np.float32) / size
+    height = 0.02 * np.sin(40 * x) * np.cos(31 * y) + 0.004 * texture
+    gy, gx = np.gradient(height * size / 8)
+    normal = np.stack([-gx, gy, np.ones_like(gx)], -1)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    albedo = np.stack([0.55 + 0.2 * np.sin(7 * x), 0.45 + 0.1 * texture, 0.35 + 0.15 * np.cos(5 * y)], -1)
+    del gx, gy, height, x, y
+    paths = []
+    for i, light in enumerate(dome(NLIGHTS)):
+        shade = np.clip(normal @ light.astype(np.float32), 0, None)[..., None]
+        image = np.clip(255 * albedo * (0.1 + 0.9 * shade), 0, 255).astype(np.uint8)
+        path = folder / f"led-{i:03d}.jpg"
+        cv2.imwrite(str(path), image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+        paths.append(path)
+    return paths
+
+
+def child_decode(folder: Path, workers: int) -> dict:
+    from encode.images import read_image_uint8
+
+    paths = sorted(folder.glob("*.jpg"))
+    start = time.perf_counter()
+    with ThreadPoolExecutor(workers) as pool:
+        for _ in pool.map(lambda p: read_image_uint8(p).shape, paths):
+            pass
+    return {"seconds": time.perf_counter() - start}
+
+
+def child_encode(folder: Path, out: Path, method: str, workers: int) -> dict:
+    from PIL import ImageFile
+
+    from encode.bundle import write_bundle
+    from encode.encoder import encode_images
+
+    # Pillow's optimised JPEG writer needs a buffer as big as the output; its guess (2·W·H) is too
+    # small for detailed 4:4:4 planes (reported for encode/bundle.py). Harmless when fixed there.
+    ImageFile.MAXBLOCK = max(ImageFile.MAXBLOCK, 4 * 4096 * 4096)
+
+    stamps = {}
+
+    def progress(done, total):
+        if done == NLIGHTS:
+            stamps["decoded"] = time.perf_counter()
+
+    paths = sorted(folder.glob("*.jpg"))
+    start = time.perf_counter()
+    bundle = encode_images(paths, dome(NLIGHTS), method=method, planes=18, workers=workers, progress=progress)
+    encoded = time.perf_counter()
+    write_bundle(out, bundle)
+    end = time.perf_counter()
+    return {
+        "seconds": end - start,
+        "decode_stack": stamps["decoded"] - start,
+        "fit_project": encoded - stamps["decoded"],
+        "write_jpegs": end - encoded,
+    }
+
+
+def run_child(args: list[str]) -> dict:
+    process = subprocess.Popen([sys.executable, __file__, "--child", *args], stdout=subprocess.PIPE)
+    output = process.stdout.read()
+    _, status, usage = os.wait4(process.pid, 0)
+    process.stdout.close()
+    if status != 0:
+        raise RuntimeError(f"child {args} failed with status {status}")
+    result = json.loads(output)
+    result["rss_mb"] = usage.ru_maxrss / 1024
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--big", action="store_true", help="also run 4096² (2.4 GB of pixels)")
+    parser.add_argument("--sizes", type=int, nargs="*", help="image sides to run (default 1024 2048 [4096])")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "encode_speed.md")
+    parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        kind, *rest = args.child
+        if kind == "decode":
+            result = child_decode(Path(rest[0]), int(rest[1]))
+        else:
+            result = child_encode(Path(rest[0]), Path(rest[1]), rest[2], int(rest[3]))
+        print(json.dumps(result))
+        return 0
+    sizes = args.sizes or ([1024, 2048, 4096] if args.big else [1024, 2048])
+    lines = [
+        "| size | run | wall s | × decode floor | peak RSS MB | decode+stack s | fit+project s | write JPEGs s |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for size in sizes:
+        with tempfile.TemporaryDirectory(prefix="rtiflow-speed-") as scratch:
+            folder = Path(scratch) / "in"
+            folder.mkdir()
+            made = time.perf_counter()
+            write_stack(folder, size)
+            print(f"{size}²: stack written in {time.perf_counter() - made:.0f} s", flush=True)
+            floor = run_child(["decode", str(folder), str(args.workers)])
+            lines.append(f"| {size}² | decode 48 JPEGs (floor) | {floor['seconds']:.2f} | 1.00 | {floor['rss_mb']:.0f} | | | |")
+            print(lines[-1], flush=True)
+            for method in ("rbf", "bilinear"):
+                out = Path(scratch) / f"out-{method}"
+                r = run_child(["encode", str(folder), str(out), method, str(args.workers)])
+                lines.append(
+                    f"| {size}² | encode {method} 18 | {r['seconds']:.2f} | {r['seconds'] / floor['seconds']:.2f} | "
+                    f"{r['rss_mb']:.0f} | {r['decode_stack']:.2f} | {r['fit_project']:.2f} | {r['write_jpegs']:.2f} |"
+                )
+                print(lines[-1], flush=True)
+    text = [
+        "# Encoder speed and peak memory",
+        "",
+        f"Synthetic stacks of {NLIGHTS} q95 JPEGs, {args.workers} workers, each run in its own child process",
+        f"(peak RSS = ``ru_maxrss``). Machine: {os.cpu_count()} CPUs, shared. Generated by",
+        f"`benchmarks/bench_encode_speed.py{' --big' if args.big else ''}` on {time.strftime('%Y-%m-%d')}.",
+        "",
+        *lines,
+        "",
+    ]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(text))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

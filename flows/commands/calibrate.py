@@ -1,0 +1,182 @@
+"""``rtiflow calibrate``: light directions from the reflective spheres in a folder of images.
+
+Writes the ``.lp`` (the frames with a light, in sorted name order; names relative to the
+``.lp``'s folder), ``calib.json`` and ``calib-contact.png`` beside it, and optionally a relight
+``.dome`` and a new version of a dome profile. ``--sphere X,Y,R`` takes image pixels with x to
+the right and y down from the top-left corner, as image viewers show them.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> register(parser.add_subparsers(dest="command"))
+>>> args = parser.parse_args(["calibrate", "shots", "-o", "lights.lp", "--sphere", "120,80,40"])
+>>> args.spheres, args.output
+([(80.0, 120.0, 40.0)], 'lights.lp')
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from calib.calibrate import calibrate
+from calib.direction import Camera
+from calib.dome import DomeFile, format_dome, spherical_positions
+from calib.errors import CalibrationError
+from calib.io import ImageStack, led_indices, list_images, read_image, read_lens, stage_bytes
+from calib.lp import format_lp
+from calib.profile import add_profile_version, profile_from_calibration, profile_versions
+from calib.report import calibration_document, contact_sheet_png
+from flows.progress import progress_bar
+
+
+def _sphere(text: str):
+    try:
+        x, y, r = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,R in pixels (e.g. 812,640,95), not {text!r}") from None
+    if r <= 2:
+        raise argparse.ArgumentTypeError(f"the radius must be larger than 2 pixels, not {r}")
+    return (y, x, r)
+
+
+def _box(text: str):
+    try:
+        x, y, w, h = (int(float(v)) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,W,H in pixels, not {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError("the patch width and height must be positive")
+    return (y, x, y + h, x + w)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, not {value}")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add the ``calibrate`` subcommand."""
+    parser = subparsers.add_parser(
+        "calibrate",
+        help="estimate light directions from chrome or black glossy spheres",
+        description="Estimate each image's light direction from the reflective spheres it shows.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("input", metavar="INPUT_DIR", help="folder of images (PNG, JPEG, TIFF, TGA), one per light")
+    parser.add_argument("-o", "--output", metavar="LIGHTS.lp", required=True, help="the .lp file to write")
+    parser.add_argument("--sphere", dest="spheres", metavar="X,Y,R", type=_sphere, action="append",
+                        help="a sphere's centre and radius in image pixels (repeatable); found automatically if absent")
+    parser.add_argument("--focal-mm", type=_positive, help="lens focal length, for the perspective model")
+    parser.add_argument("--sensor-width-mm", type=_positive, help="sensor width, for the perspective model")
+    parser.add_argument("--no-exif", action="store_true", help="do not read the lens from the images' EXIF")
+    parser.add_argument("--image-width-mm", type=_positive, help="width of the imaged area, so positions are in mm")
+    parser.add_argument("--dome-diameter-mm", type=_positive, help="dome diameter, recorded in the profile and .dome")
+    parser.add_argument("--white-patch", type=_box, metavar="X,Y,W,H", help="a flat white area giving per-light gains")
+    parser.add_argument("--exclude", metavar="GLOB", action="append", default=[], help="skip matching file names")
+    parser.add_argument("--min-lights", type=int, default=3, help="fewer usable frames is an error")
+    parser.add_argument("--no-refine", action="store_true", help="use --sphere circles as given, without fitting")
+    parser.add_argument("--profile-out", metavar="PROFILE.json", help="add the result as a new dome-profile version")
+    parser.add_argument("--dome-out", metavar="FILE.dome", help="also write a relight .dome file")
+    parser.set_defaults(func=run)
+
+
+def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
+    if (args.focal_mm is None) != (args.sensor_width_mm is None):
+        raise CalibrationError("give both --focal-mm and --sensor-width-mm for the perspective model, or neither")
+    if args.focal_mm is not None:
+        return Camera.from_lens(args.focal_mm, args.sensor_width_mm, width), "command line"
+    lens = None if args.no_exif else read_lens(first)
+    if lens is not None:
+        return Camera.from_lens(lens[0], lens[1], width), f"EXIF of {first.name}"
+    return Camera(), "orthographic (no focal length)"
+
+
+def _entry_names(paths, lp_path: Path) -> list[str]:
+    folder = lp_path.resolve().parent
+    names = []
+    for path in paths:
+        relative = os.path.relpath(path.resolve(), folder)
+        names.append(Path(relative).as_posix())
+    return names
+
+
+def run(args) -> int:
+    """Run the calibration; return the exit code (errors propagate as CalibrationError)."""
+    lp_path = Path(args.output)
+    if lp_path.suffix.lower() != ".lp":
+        raise CalibrationError(f"{lp_path}: the output must be an .lp file")
+    if args.min_lights < 1:
+        raise CalibrationError(f"--min-lights must be at least 1, not {args.min_lights}")
+    if args.profile_out and Path(args.profile_out).exists():
+        profile_versions(args.profile_out)  # a broken profile fails here, before any work
+    paths = list_images(args.input, exclude=args.exclude)
+    first = read_image(paths[0])
+    height, width = first.shape[:2]
+    camera, camera_source = _camera(args, paths[0], width)
+    pixel_size = args.image_width_mm / width if args.image_width_mm else None
+    stack = ImageStack(paths)
+    with progress_bar(f"calibrating {len(paths)} images") as report:
+        cal = calibrate(
+            stack, names=stack.names, spheres=args.spheres, camera=camera, pixel_size_mm=pixel_size,
+            refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch, progress=report,
+        )
+    lp_path.parent.mkdir(parents=True, exist_ok=True)
+    entry_names = _entry_names(paths, lp_path)
+    keep = cal.valid
+    lp_text = format_lp([n for n, k in zip(entry_names, keep) if k], cal.directions[keep])
+    document = calibration_document(cal, source=str(Path(args.input)), lp_name=lp_path.name)
+    document["camera"]["source"] = camera_source
+    outputs = [
+        (lp_path, lp_text.encode("utf-8")),
+        (lp_path.parent / "calib.json", (json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8")),
+        (lp_path.parent / "calib-contact.png", contact_sheet_png(cal)),
+    ]
+    if args.dome_out:
+        positions = cal.positions_mm
+        dome = DomeFile(
+            directions=cal.directions[keep],
+            positions_sphere=spherical_positions(cal.directions[keep], args.dome_diameter_mm) if args.dome_diameter_mm else None,
+            positions_3d=positions[keep] if positions is not None and np.isfinite(positions[keep]).all() else None,
+            label=lp_path.stem,
+            notes=f"rtiflow calibrate {Path(args.input)}",
+            image_width_mm=args.image_width_mm or 0.0,
+            dome_diameter_mm=args.dome_diameter_mm or 0.0,
+            light_configuration="directional",
+        )
+        outputs.append((Path(args.dome_out), format_dome(dome).encode("utf-8")))
+    staged = []
+    try:
+        for path, data in outputs:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            staged.append((stage_bytes(path, data), Path(path)))
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+    if args.profile_out:
+        gains = None if cal.gains is None else np.where(np.isfinite(cal.gains), cal.gains, 1.0)
+        profile = profile_from_calibration(
+            cal, led_indices(stack.names), dome_diameter_mm=args.dome_diameter_mm, gains=gains,
+            source=str(Path(args.input).resolve()),
+        )
+        added = add_profile_version(args.profile_out, profile)
+        print(f"added version {added.version} to {args.profile_out}")
+    summary = document["summary"]
+    spread = f", spheres agree to {summary['mean_spread_deg']:.3f} deg mean" if summary.get("mean_spread_deg") is not None else ""
+    print(f"calibrated {summary['valid']} of {summary['frames']} images from {summary['spheres']} sphere(s){spread}")
+    for name, reason in cal.rejected.items():
+        print(f"  rejected {name}: {reason}")
+    print(f"wrote {lp_path}, calib.json and calib-contact.png in {lp_path.parent}")
+    return 0

@@ -1,0 +1,82 @@
+"""``rtiflow develop``: a session's RAW frames to linear 16-bit images in ``developed/``.
+
+::
+
+    rtiflow develop captures/20260101-101500 --workers 2
+    rtiflow develop SESSION --flat captures/white-target --wb 2.0,1,1.4,1
+
+One white balance for the whole stack (the first frame's camera white balance unless
+``--wb``), dark-frame subtraction when the session has ``raw/dark.*``, an optional flat field
+from a white-target session, sRGB previews in ``developed/previews/``; clipped samples per frame
+are reported and recorded in session.json.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> _ = register(parser.add_subparsers(dest="command"))
+>>> parse_wb(parser.parse_args(["develop", "s", "--wb", "2,1,1.5,1"]).wb)
+[2.0, 1.0, 1.5, 1.0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dome.develop import develop_session
+from dome.errors import DevelopError
+from flows.progress import progress_bar
+
+
+def parse_wb(text: str | None) -> list[float] | None:
+    """Return four white-balance multipliers from ``R,G,B,G2`` (or ``R,G,B``)."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise DevelopError(f"--wb must be numbers R,G,B[,G2], got {text!r}") from None
+    if len(values) == 3:
+        values.append(values[1])
+    if len(values) != 4 or min(values) <= 0:
+        raise DevelopError(f"--wb must be 3 or 4 positive numbers, got {text!r}")
+    return values
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``develop`` parser."""
+    parser = subparsers.add_parser(
+        "develop", help="develop a session's RAW frames (linear, stack-consistent)",
+        description="Develop raw/led-NNN.* into developed/led-NNN.png: linear 16-bit, one white "
+        "balance for the stack, dark frame subtracted, optional flat field.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("session", type=Path, metavar="SESSION_DIR")
+    parser.add_argument("--workers", type=int, default=2, help="frames developed at once")
+    parser.add_argument("--wb", metavar="R,G,B[,G2]", help="white balance (default: first frame's)")
+    parser.add_argument("--flat", type=Path, metavar="WHITE_SESSION", help="white-target session")
+    parser.add_argument("--no-dark", action="store_true", help="do not subtract raw/dark.*")
+    parser.add_argument("--format", choices=("png", "tiff"), default="png")
+    parser.add_argument("--color", choices=("raw", "srgb"), default="raw",
+                        help="linear camera colours, or linear sRGB primaries")
+    parser.add_argument("--no-previews", action="store_true", help="skip developed/previews/")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rtiflow develop``."""
+    if args.workers < 1:
+        raise DevelopError(f"--workers must be at least 1, got {args.workers}")
+    with progress_bar(f"develop {args.session.name}") as report:
+        result = develop_session(args.session, workers=args.workers, wb=parse_wb(args.wb),
+                                 flat=args.flat, dark=not args.no_dark, output_color=args.color,
+                                 fmt=args.format, previews=not args.no_previews, progress=report)
+    clipped = {led: n for led, n in result.clipped.items() if n}
+    print(args.session / "developed")
+    note = (f"clipped samples in {len(clipped)} frames: "
+            + ", ".join(f"LED {k}: {v}" for k, v in sorted(clipped.items())[:12])) if clipped else "no clipped samples"
+    print(f"developed {len(result.files)} frames; dark frame {'subtracted' if result.dark else 'none'}; "
+          f"{note}", file=sys.stderr)
+    return 0

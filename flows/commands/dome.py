@@ -1,0 +1,141 @@
+"""``rtiflow dome``: talk to a dome by hand, or run the simulated one.
+
+::
+
+    rtiflow dome ping --port /dev/ttyACM0        # handshake: model, firmware, LED count
+    rtiflow dome on 17 --port /dev/ttyACM0 --level 128 --hold 30   # focus light, then all off
+    rtiflow dome off --port /dev/ttyACM0         # every LED off
+    rtiflow dome simulate --leds 48              # prints the device path, runs until Ctrl-C
+
+``simulate --hot-folder DIR`` also runs the simulated camera on the dome's shutter cable, and
+``--profile-out FILE`` writes the simulated dome's profile, so that ``rtiflow capture --port``
+can be tried end to end without hardware.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> _ = register(parser.add_subparsers(dest="command"))
+>>> args = parser.parse_args(["dome", "on", "5", "--port", "loop://", "--level", "40"])
+>>> args.action, args.led, args.level
+('on', 5, 40)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from dome.camera import SimulatedCamera, simulated_leds
+from dome.capture import ALL_FAULTS
+from dome.driver import Dome
+from dome.errors import CaptureError
+from dome.simulator import DOME_FAULTS, Simulator
+from flows.commands.capture import parse_faults, parse_size
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``dome`` parser and its actions."""
+    parser = subparsers.add_parser("dome", help="ping, switch or simulate a dome",
+                                   description="Talk to a dome by hand, or run the simulated one.")
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    ping = actions.add_parser("ping", help="handshake and report the dome", formatter_class=fmt)
+    ping.add_argument("--port", required=True, metavar="DEVICE_OR_URL")
+    on = actions.add_parser("on", help="switch one LED on for a while", formatter_class=fmt)
+    on.add_argument("led", type=int, metavar="N")
+    on.add_argument("--port", required=True, metavar="DEVICE_OR_URL")
+    on.add_argument("--level", type=int, default=255, help="1..255")
+    on.add_argument("--hold", type=float, default=10.0, metavar="S",
+                    help="keep it on this long (Ctrl-C ends early), then all off")
+    off = actions.add_parser("off", help="switch every LED off", formatter_class=fmt)
+    off.add_argument("--port", required=True, metavar="DEVICE_OR_URL")
+    sim = actions.add_parser("simulate", help="serve a simulated dome on a pty", formatter_class=fmt)
+    sim.add_argument("--leds", type=int, default=48)
+    sim.add_argument("--faults", metavar="KIND,...",
+                     help=f"faults: {', '.join(ALL_FAULTS)} or 'all'")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--hot-folder", type=Path, metavar="DIR",
+                     help="also run the simulated camera, writing DNGs here")
+    sim.add_argument("--size", default="640x480", metavar="WxH", help="simulated camera frame size")
+    sim.add_argument("--profile-out", type=Path, metavar="FILE",
+                     help="write the simulated dome's profile (LED indices and positions)")
+    sim.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rtiflow dome``."""
+    if args.action == "simulate":
+        return _simulate(args)
+    with Dome.open(args.port) as dome:
+        info = dome.info
+        if args.action == "ping":
+            start = time.monotonic()
+            dome.ping()
+            ms = (time.monotonic() - start) * 1000
+            print(f"{info.model} firmware {info.firmware}, {info.n_leds} LEDs, protocol "
+                  f"{info.protocol}, capabilities {','.join(sorted(info.capabilities)) or '-'}; "
+                  f"round trip {ms:.1f} ms")
+        elif args.action == "on":
+            if not 1 <= args.led <= info.n_leds:
+                raise CaptureError(f"LED must be in 1..{info.n_leds}, got {args.led}")
+            if not 1 <= args.level <= 255:
+                raise CaptureError(f"--level must be in 1..255, got {args.level}")
+            dome.led_on(args.led, level=args.level)
+            print(f"LED {args.led} on at level {args.level} for {args.hold:g} s", file=sys.stderr)
+            deadline = time.monotonic() + max(0.0, args.hold)
+            try:
+                while time.monotonic() < deadline:  # feed the firmware watchdog meanwhile
+                    time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+                    dome.ping()
+            except KeyboardInterrupt:
+                pass
+        else:
+            dome.all_off()
+            print("all LEDs off", file=sys.stderr)
+    return 0
+
+
+def _simulate(args) -> int:
+    if not 1 <= args.leds <= 9999:
+        raise CaptureError(f"--leds must be in 1..9999, got {args.leds}")
+    faults = parse_faults(args.faults)
+    positions = simulated_leds(args.leds)
+    camera = None
+    if args.hot_folder is not None:
+        camera = SimulatedCamera(args.hot_folder, leds=positions, size=parse_size(args.size),
+                                 seed=args.seed, faults=[f for f in faults if f not in DOME_FAULTS])
+    elif any(f not in DOME_FAULTS for f in faults):
+        raise CaptureError("camera faults need --hot-folder (the simulated camera)")
+    simulator = Simulator(leds=args.leds, faults=[f for f in faults if f in DOME_FAULTS],
+                          seed=args.seed, on_shutter=camera.trigger if camera else None)
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        if camera is not None:
+            camera.start()
+        with simulator as path:
+            if args.profile_out is not None:
+                profile = {"id": f"simulated-{args.leds}", "dome_radius_mm": 250.0,
+                           "leds": [{"index": i, "position_mm": list(p)} for i, p in positions.items()]}
+                args.profile_out.write_text(json.dumps(profile, indent=1) + "\n")
+            print(path, flush=True)
+            if simulator.dead_leds:
+                print(f"dead LEDs: {', '.join(map(str, simulator.dead_leds))}", file=sys.stderr)
+            try:
+                stop.wait(args.duration)
+            except KeyboardInterrupt:
+                pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if camera is not None:
+            camera.stop()
+    print(f"simulated dome stopped; faults injected: {simulator.counts() or 'none'}", file=sys.stderr)
+    return 0

@@ -1,0 +1,157 @@
+"""The settings of the flows: what to capture and how to process a capture.
+
+Both are pydantic models, so Prefect validates them as flow parameters and the UI of a Prefect
+server shows them as forms; both turn into plain JSON for the session folder and for the
+fingerprint that tells :func:`flows.batch.process_pending` whether a capture is up to date.
+
+Examples
+--------
+>>> CaptureSpec(leds=16, size=(160, 120)).simulate
+True
+>>> PipelineSettings(method="ycc").encode_options()["planes"] is None
+True
+>>> PipelineSettings(lights="profile")
+Traceback (most recent call last):
+...
+pydantic_core._pydantic_core.ValidationError: 1 validation error for PipelineSettings
+  Value error, lights='profile' needs a profile path [type=value_error, input_value={'lights': 'profile'}, input_type=dict]
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+__all__ = ["CaptureSpec", "PipelineSettings", "parse_size"]
+
+METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """Parse ``"WIDTHxHEIGHT"`` into ``(width, height)``; raise ValueError naming the rule.
+
+    Examples
+    --------
+    >>> parse_size("1024x768")
+    (1024, 768)
+    """
+    try:
+        width, height = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"size must look like 1024x768, got {text!r}") from None
+    if not (16 <= width <= 20000 and 16 <= height <= 20000):
+        raise ValueError(f"size must be between 16x16 and 20000x20000, got {text!r}")
+    return width, height
+
+
+class CaptureSpec(BaseModel):
+    """How a capture session is shot: on the simulated dome and camera, or on a real dome.
+
+    Parameters
+    ----------
+    simulate : bool
+        Use the pty firmware simulator and the simulated camera (writes ``simulator.json``, the
+        ground truth).
+    leds : int
+        LEDs of the simulated dome (all are shot).
+    size : (int, int)
+        Simulated image ``(width, height)``.
+    seed : int
+        Seed of the simulated scene, noise and faults.
+    faults : list of str
+        Simulated faults (see :data:`dome.capture.ALL_FAULTS`).
+    port, hot_folder, profile : str, optional
+        A real dome: its serial port, the camera's hot folder, and the dome profile that lists
+        the LEDs to shoot.
+    dark : bool
+        Also shoot a dark frame.
+    object_name, operator : str
+        Recorded in session.json.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    simulate: bool = True
+    leds: int = Field(16, ge=1, le=9999)
+    size: tuple[int, int] = (160, 120)
+    seed: int = 0
+    faults: list[str] = Field(default_factory=list)
+    port: str | None = None
+    hot_folder: str | None = None
+    profile: str | None = None
+    dark: bool = False
+    object_name: str = ""
+    operator: str = ""
+
+    @model_validator(mode="after")
+    def _check(self) -> CaptureSpec:
+        if not self.simulate:
+            missing = [n for n in ("port", "hot_folder", "profile") if not getattr(self, n)]
+            if missing:
+                raise ValueError(f"a capture on a real dome needs {', '.join(missing)}")
+        width, height = self.size
+        if not (16 <= width <= 20000 and 16 <= height <= 20000):
+            raise ValueError(f"size must be between 16x16 and 20000x20000, got {self.size}")
+        return self
+
+
+class PipelineSettings(BaseModel):
+    """How a capture becomes a published page: lights, encoding, publication.
+
+    Parameters
+    ----------
+    lights : {"spheres", "profile"}
+        Light directions from the spheres in the frames, or from a dome profile.
+    profile : str, optional
+        Dome profile file (needed for ``lights="profile"``).
+    profile_version : int, optional
+        Profile version to use (default: the latest).
+    method : str
+        Encoder: ptm, lptm, hsh, rbf, bilinear or ycc.
+    planes : int, optional
+        Coefficient planes (default: the encoder's for the method).
+    quality : int
+        JPEG quality of the planes.
+    holdout : int, optional
+        Hold out every k-th light from the fit, to measure quality at unseen lights.
+    develop_workers, encode_workers : int
+        Threads of the development and of the encoder inside one task.
+    title : str, optional
+        Title of the published page (default: the session's object name or id).
+    keep_versions : int
+        Published versions kept per object.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    lights: Literal["spheres", "profile"] = "spheres"
+    profile: str | None = None
+    profile_version: int | None = None
+    method: Literal["ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"] = "rbf"
+    planes: int | None = None
+    quality: int = Field(90, ge=1, le=100)
+    holdout: int | None = Field(None, ge=2)
+    develop_workers: int = Field(2, ge=1)
+    encode_workers: int = Field(2, ge=1)
+    title: str | None = None
+    keep_versions: int = Field(5, ge=1)
+
+    @model_validator(mode="after")
+    def _check(self) -> PipelineSettings:
+        if self.lights == "profile" and not self.profile:
+            raise ValueError("lights='profile' needs a profile path")
+        return self
+
+    def encode_options(self) -> dict:
+        """Keyword options for :func:`encode.encoder.encode_folder_to`."""
+        return {
+            "planes": self.planes,
+            "quality": self.quality,
+            "holdout": self.holdout,
+            "workers": self.encode_workers,
+        }
+
+    def fingerprint_fields(self) -> dict:
+        """The settings that change what is published (worker counts do not)."""
+        return self.model_dump(exclude={"develop_workers", "encode_workers"})

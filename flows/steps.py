@@ -1,0 +1,245 @@
+"""The steps of the pipeline on a session folder, as plain functions (no Prefect).
+
+Each step reads its inputs from the session folder (DESIGN §2), calls one library function and
+writes its outputs back there (or into the site), returning paths. The Prefect tasks of
+:mod:`flows.tasks` are thin wrappers around these; ``rtiflow demo --no-prefect`` and the
+benchmark run them directly, which is how Prefect's overhead is measured.
+
+===============  =================================================================  ==================
+step             library call                                                       writes
+===============  =================================================================  ==================
+capture          :func:`dome.capture.simulate_capture` / ``capture`` / ``resume``    raw/, journal
+develop          :func:`dome.develop.develop_session`                               developed/
+calibrate        :func:`calib.calibrate.calibrate`                                  lights.lp, calib.json
+profile lights   :func:`calib.profile.read_profile`                                 lights.lp, lights.json
+encode           :func:`encode.encoder.encode_folder_to`                            encoded/<method>/
+evaluate         :func:`encode.quality.evaluate_bundle`                             quality.json
+publish          :func:`publish.site.publish_bundle`                                SITE/<object-id>/
+===============  =================================================================  ==================
+
+A recalibration never loses the lights it replaces: the previous ``lights.lp``, ``calib.json``
+and ``lights.json`` are copied to ``calib-history/NNN/`` first.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from calib.calibrate import calibrate
+from calib.io import ImageStack, led_indices, list_images, stage_bytes
+from calib.lp import format_lp, read_lp
+from calib.profile import read_profile
+from calib.report import calibration_document, contact_sheet_png
+from dome.capture import capture, resume_session, simulate_capture, start_session
+from dome.develop import develop_session
+from dome.errors import CaptureError, SessionError
+from dome.session import load_session
+from encode.bundle import read_bundle
+from encode.colour import srgb_decode
+from encode.encoder import encode_folder_to
+from encode.images import match_images, read_image
+from encode.quality import evaluate_bundle
+from encode.report import write_quality_json
+from flows.settings import CaptureSpec, PipelineSettings
+from publish.site import publish_bundle, validate_object_id
+
+__all__ = [
+    "LIGHTS_FILE",
+    "calibrate_step",
+    "capture_step",
+    "develop_step",
+    "encode_step",
+    "evaluate_step",
+    "object_id_for",
+    "profile_lights_step",
+    "publish_step",
+]
+
+Progress = Callable[[int, int], None] | None
+
+LIGHTS_FILE = "lights.lp"
+HISTORY_DIR = "calib-history"
+
+
+def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Progress = None) -> Path:
+    """Shoot a session, or the frames it still misses when ``captures/session_id`` exists.
+
+    Returns the session folder. Raises :class:`dome.errors.CaptureError` when the session is
+    left incomplete (missing LEDs: run it again to resume).
+    """
+    folder = Path(captures) / session_id
+    if (folder / "session.json").exists():
+        result = resume_session(folder, progress=progress, port=spec.port, hot_folder=spec.hot_folder)
+    elif spec.simulate:
+        result = simulate_capture(
+            captures, leds=spec.leds, size=tuple(spec.size), faults=list(spec.faults),
+            seed=spec.seed, dark=spec.dark, session_id=session_id, progress=progress,
+        )
+    else:
+        profile = read_profile(spec.profile)
+        leds = [int(i) for i in profile.leds]
+        folder = start_session(
+            captures, leds=leds, port=spec.port, hot_folder=spec.hot_folder, dark=spec.dark,
+            profile={"id": Path(spec.profile).stem, "path": str(Path(spec.profile).resolve()),
+                     "version": profile.version},
+            object_name=spec.object_name, operator=spec.operator, session_id=session_id,
+        )
+        result = capture(folder, progress=progress)
+    if result.state != "complete":
+        raise CaptureError(f"{folder}: capture {result.state}: {result.summary()}")
+    return Path(result.session_dir)
+
+
+def develop_step(session_dir, *, workers: int = 2, progress: Progress = None) -> Path:
+    """Develop the session's RAW frames into ``developed/``; return that folder."""
+    folder = Path(session_dir)
+    develop_session(folder, workers=workers, progress=progress)
+    return folder / "developed"
+
+
+def _developed(folder: Path) -> list[Path]:
+    paths = list_images(folder / "developed")
+    if not paths:
+        raise SessionError(f"{folder / 'developed'}: no developed frames (run the develop step)")
+    return paths
+
+
+def _archive_lights(folder: Path) -> Path | None:
+    """Copy the current lights files into ``calib-history/NNN/``; return that folder."""
+    current = [folder / n for n in (LIGHTS_FILE, "calib.json", "calib-contact.png", "lights.json")]
+    current = [p for p in current if p.exists()]
+    if not current:
+        return None
+    history = folder / HISTORY_DIR
+    history.mkdir(exist_ok=True)
+    number = 1 + max((int(p.name) for p in history.iterdir() if p.name.isdigit()), default=0)
+    target = history / f"{number:03d}"
+    target.mkdir()
+    for path in current:
+        shutil.copy2(path, target / path.name)
+    return target
+
+
+def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
+    """Write every file through a temporary name, then rename them all."""
+    staged = []
+    try:
+        for path, data in outputs:
+            staged.append((stage_bytes(path, data), path))
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+
+
+def calibrate_step(session_dir, *, spheres=None, progress: Progress = None) -> Path:
+    """Light directions from the spheres in the developed frames: ``lights.lp`` + ``calib.json``.
+
+    Returns the ``.lp`` path. Frames without a usable highlight are left out of the ``.lp``
+    (``calib.json`` says why).
+    """
+    folder = Path(session_dir)
+    paths = _developed(folder)
+    stack = ImageStack(paths)
+    cal = calibrate(stack, names=stack.names, spheres=spheres, progress=progress)
+    keep = np.asarray(cal.valid, bool)
+    names = [f"developed/{p.name}" for p, k in zip(paths, keep) if k]
+    document = calibration_document(cal, source="developed", lp_name=LIGHTS_FILE)
+    _archive_lights(folder)
+    (folder / "lights.json").unlink(missing_ok=True)
+    _write_all([
+        (folder / LIGHTS_FILE, format_lp(names, cal.directions[keep]).encode("utf-8")),
+        (folder / "calib.json", (json.dumps(document, indent=2, allow_nan=False) + "\n").encode()),
+        (folder / "calib-contact.png", contact_sheet_png(cal)),
+    ])
+    return folder / LIGHTS_FILE
+
+
+def profile_lights_step(session_dir, profile, *, version: int | None = None) -> Path:
+    """Light directions of the session's LEDs from a dome profile: ``lights.lp`` + ``lights.json``."""
+    folder = Path(session_dir)
+    paths = _developed(folder)
+    chosen = read_profile(profile, version=version)
+    leds = led_indices([p.name for p in paths])
+    try:
+        directions = np.array([chosen.direction(led) for led in leds])
+    except (KeyError, ValueError, IndexError) as exc:
+        raise SessionError(f"{folder}: dome profile {profile} lacks an LED of the session: {exc}") from None
+    record = {"source": "profile", "profile": str(Path(profile).resolve()), "version": chosen.version}
+    _archive_lights(folder)
+    for stale in ("calib.json", "calib-contact.png"):
+        (folder / stale).unlink(missing_ok=True)
+    _write_all([
+        (folder / LIGHTS_FILE, format_lp([f"developed/{p.name}" for p in paths], directions).encode()),
+        (folder / "lights.json", (json.dumps(record, indent=2) + "\n").encode()),
+    ])
+    return folder / LIGHTS_FILE
+
+
+def encode_step(session_dir, settings: PipelineSettings, *, progress: Progress = None) -> Path:
+    """Encode the developed frames with ``lights.lp`` into ``encoded/<method>/``; return it."""
+    folder = Path(session_dir)
+    lights = read_lp(folder / LIGHTS_FILE)
+    matched = match_images(folder / "developed", lights.names, lights.vectors,
+                           source=str(folder / LIGHTS_FILE))
+    out = folder / "encoded" / settings.method
+    out.parent.mkdir(exist_ok=True)
+    return Path(encode_folder_to(out, matched.paths, matched.lights, method=settings.method,
+                                 overwrite=True, progress=progress, **settings.encode_options()))
+
+
+def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path:
+    """Compare the bundle's renders with the frames at every light: ``quality.json``."""
+    folder = Path(session_dir)
+    bundle = read_bundle(bundle_dir)
+    lights = read_lp(folder / LIGHTS_FILE)
+    matched = match_images(folder / "developed", lights.names, lights.vectors,
+                           source=str(folder / LIGHTS_FILE))
+    record = bundle.info.extra.get("holdout") if isinstance(bundle.info.extra, dict) else None
+    held = [int(i) for i in record.get("indices", [])] if isinstance(record, dict) else []
+    linear = bundle.info.colorprofile == "RGB"
+    space = bundle.info.extra.get("input_space", "auto")
+    space = space if space in ("srgb", "linear") else "auto"
+
+    def load(i: int) -> np.ndarray:
+        image = read_image(matched.paths[i], space=space)
+        return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
+
+    result = evaluate_bundle(bundle, load, matched.lights, names=[p.name for p in matched.paths],
+                             holdout=held, progress=progress)
+    result["bundle"]["path"] = str(bundle_dir)
+    return Path(write_quality_json(folder / "quality.json", result))
+
+
+def object_id_for(session_dir) -> str:
+    """The site folder name of a session: its id, checked by :mod:`publish`."""
+    return validate_object_id(Path(session_dir).name)
+
+
+def publish_step(session_dir, bundle_dir, site_dir, settings: PipelineSettings) -> dict:
+    """Publish the bundle as ``SITE/<session id>/``; return what was published (JSON-ready)."""
+    folder = Path(session_dir)
+    data = load_session(folder)
+    object_id = object_id_for(folder)
+    title = settings.title or data.get("object") or object_id
+    metadata = {"title": title, "notes": f"rtiflow session {data.get('id', object_id)}"}
+    if data.get("operator"):
+        metadata["notes"] += f", operator {data['operator']}"
+    result = publish_bundle(bundle_dir, site_dir, object_id, title=title, metadata=metadata,
+                            keep=settings.keep_versions)
+    return {
+        "object_id": result.object_id,
+        "page": str(Path(result.object_dir) / "index.html"),
+        "version": result.version,
+        "version_dir": str(result.version_dir),
+        "tiled": bool(result.tiled),
+        "published": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }

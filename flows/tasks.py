@@ -1,0 +1,124 @@
+"""Thin Prefect tasks: each loads by path, calls one step of :mod:`flows.steps`, returns paths.
+
+Arguments and results are paths (strings) and small settings models, never arrays or handles,
+so every task can run on a Dask worker and nothing big is pickled. Caching is off
+(``NO_CACHE``): whether a capture needs work is decided by its fingerprint
+(:mod:`flows.fingerprint`), not by Prefect's input hashes.
+
+Only the capture task talks to hardware. It retries, up to twice, when the dome's link failed
+(:func:`flows.safety.retry_transient`); a retry resumes the session at its first missing LED.
+Nothing else is retried: bad data does not get better by trying again.
+
+Progress bars: the command line installs a sink with :func:`set_progress_sink`; tasks running
+in this process report ``(step, done, total)`` to it (tasks on Dask workers report nothing).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from flows.runtime import configure
+
+configure()
+from prefect import task  # noqa: E402 - Prefect's settings must be prepared first
+from prefect.cache_policies import NO_CACHE  # noqa: E402
+
+from flows import fingerprint as fp  # noqa: E402
+from flows import steps  # noqa: E402
+from flows.safety import retry_transient  # noqa: E402
+from flows.settings import CaptureSpec, PipelineSettings  # noqa: E402
+
+__all__ = [
+    "calibrate_task",
+    "capture_task",
+    "develop_task",
+    "encode_task",
+    "evaluate_task",
+    "profile_lights_task",
+    "publish_task",
+    "record_task",
+    "set_progress_sink",
+]
+
+ProgressSink = Callable[[str, int, int], None]
+_SINK: list[ProgressSink | None] = [None]
+_SINK_LOCK = threading.Lock()
+
+
+def set_progress_sink(sink: ProgressSink | None) -> ProgressSink | None:
+    """Install ``sink(step, done, total)`` for the tasks of this process; return the old one."""
+    with _SINK_LOCK:
+        old, _SINK[0] = _SINK[0], sink
+    return old
+
+
+def _progress(step: str) -> Callable[[int, int], None] | None:
+    sink = _SINK[0]
+    if sink is None:
+        return None
+    return lambda done, total: sink(step, done, total)
+
+
+_THIN = dict(cache_policy=NO_CACHE, persist_result=False)
+
+
+@task(name="capture", retries=2, retry_delay_seconds=1, retry_condition_fn=retry_transient, **_THIN)
+def capture_task(captures: str, capture: CaptureSpec, session_id: str) -> str:
+    """Shoot (or resume) ``captures/session_id``; return the session folder."""
+    return str(steps.capture_step(captures, capture, session_id=session_id, progress=_progress("capture")))
+
+
+@task(name="develop", **_THIN)
+def develop_task(session_dir: str, workers: int = 2) -> str:
+    """Develop the RAW frames; return the session folder."""
+    steps.develop_step(session_dir, workers=workers, progress=_progress("develop"))
+    return str(session_dir)
+
+
+@task(name="calibrate", **_THIN)
+def calibrate_task(session_dir: str) -> str:
+    """Light directions from the spheres; return ``lights.lp``."""
+    return str(steps.calibrate_step(session_dir, progress=_progress("calibrate")))
+
+
+@task(name="profile-lights", **_THIN)
+def profile_lights_task(session_dir: str, profile: str, version: int | None = None) -> str:
+    """Light directions from a dome profile; return ``lights.lp``."""
+    return str(steps.profile_lights_step(session_dir, profile, version=version))
+
+
+@task(name="encode", **_THIN)
+def encode_task(session_dir: str, settings: PipelineSettings) -> str:
+    """Encode the developed frames; return the bundle folder."""
+    return str(steps.encode_step(session_dir, settings, progress=_progress("encode")))
+
+
+@task(name="evaluate", **_THIN)
+def evaluate_task(session_dir: str, bundle_dir: str) -> str:
+    """Measure the bundle against the frames; return ``quality.json``."""
+    return str(steps.evaluate_step(session_dir, bundle_dir, progress=_progress("evaluate")))
+
+
+@task(name="publish", **_THIN)
+def publish_task(session_dir: str, bundle_dir: str, site_dir: str, settings: PipelineSettings) -> dict:
+    """Publish the bundle into the site; return what was published."""
+    return steps.publish_step(session_dir, bundle_dir, site_dir, settings)
+
+
+@task(name="record", **_THIN)
+def record_task(session_dir: str, settings: PipelineSettings, site_dir: str, published: dict,
+                fingerprint: str | None = None) -> str:
+    """Write ``published.json`` with the session's fingerprint; return its path.
+
+    ``fingerprint`` is the one computed before the work (``process_pending``); by default it
+    is computed now.
+    """
+    record = {
+        **published,
+        "fingerprint": fingerprint or fp.fingerprint(session_dir, settings, site_dir=site_dir),
+        "site": str(Path(site_dir).resolve()),
+        "settings": settings.fingerprint_fields(),
+    }
+    return str(fp.write_record(session_dir, record))
