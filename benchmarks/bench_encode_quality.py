@@ -52,6 +52,7 @@ VARIANTS = [
     ("rbf 18, relight σ 0.125", "rbf", {"planes": 18, "sigma": 0.125}, "sigma", None),
     ("rbf 18, OpenLIME kernel", "rbf", {"planes": 18}, "adaptive", None),
     ("bilinear 18, relight σ 0.125 k 0.1", "bilinear", {"planes": 18, "sigma": 0.125, "regularisation": 0.1}, "sigma", None),
+    ("bilinear 18, resolution 10", "bilinear", {"planes": 18, "resolution": 10}, "sigma", None),
     ("ycc 18 (6,6), rbf base", "ycc", {"planes": 18, "ycc_base": "rbf"}, "sigma", None),
     ("ycc 18 (10,4) ⚠ OpenLIME", "ycc", {"ycc_planes": (10, 4)}, "sigma", None),
     ("ycc 18 (10,4), rbf base", "ycc", {"ycc_planes": (10, 4), "ycc_base": "rbf"}, "sigma", None),

@@ -59,11 +59,23 @@ def connected_components(mask: np.ndarray):
     return labels, stats[1:, cv2.CC_STAT_AREA].astype(np.int64), centroids[1:, ::-1].astype(np.float64)
 
 
-def grey_opening(image: np.ndarray, size: int) -> np.ndarray:
-    """Morphological opening of a float32 image with a disc of diameter ``size`` pixels."""
+def grey_opening(image: np.ndarray, size: int, *, max_kernel: int = 31) -> np.ndarray:
+    """Morphological opening of a float32 image with a disc of diameter ``size`` pixels.
+
+    Large discs are applied on a reduced copy (kernel at most ``max_kernel`` pixels) and the
+    result is enlarged back: a smooth background estimate, much faster.
+    """
+    image = np.ascontiguousarray(image, np.float32)
+    factor = max(1, int(np.ceil(size / max_kernel)))
+    if factor > 1 and min(image.shape[:2]) >= 4 * factor:
+        h, w = image.shape[:2]
+        small = cv2.resize(image, (max(1, w // factor), max(1, h // factor)), interpolation=cv2.INTER_AREA)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (max(3, int(size / factor) | 1),) * 2)
+        opened = cv2.morphologyEx(small, cv2.MORPH_OPEN, kernel)
+        return cv2.resize(opened, (w, h), interpolation=cv2.INTER_LINEAR)
     size = max(3, int(size) | 1)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-    return cv2.morphologyEx(np.ascontiguousarray(image, np.float32), cv2.MORPH_OPEN, kernel)
+    return cv2.morphologyEx(image, cv2.MORPH_OPEN, kernel)
 
 
 def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:

@@ -140,7 +140,7 @@ def as_grey(image) -> np.ndarray:
     """
     image = np.asarray(image)
     if image.ndim == 3:
-        image = image[..., :3].max(axis=2) if image.shape[2] >= 3 else image[..., 0]
+        image = np.maximum(np.maximum(image[..., 0], image[..., 1]), image[..., 2]) if image.shape[2] >= 3 else image[..., 0]
     if image.ndim != 2:
         raise ValueError(f"a frame must be (H, W) or (H, W, C), not of shape {image.shape}")
     if np.issubdtype(image.dtype, np.integer):
@@ -187,13 +187,16 @@ def _detect(frames, count, detect_size, report, shape_of):
     small = []
     factor = 1
     for i in range(count):
-        grey = shape_of(i, as_grey(frames[i]))
+        raw = shape_of(i, np.asarray(frames[i]))
         if i == 0:
-            factor = max(1, int(np.ceil(max(grey.shape) / detect_size)))
+            factor = max(1, int(np.ceil(max(raw.shape[:2]) / detect_size)))
         if factor > 1:
-            h, w = (grey.shape[0] // factor) * factor, (grey.shape[1] // factor) * factor
-            grey = _cv.resize_area(grey[:h, :w], (h // factor, w // factor))
-        small.append(grey.astype(np.float16))
+            h, w = (raw.shape[0] // factor) * factor, (raw.shape[1] // factor) * factor
+            raw = raw[:h, :w]
+            if raw.dtype not in (np.uint8, np.uint16, np.float32):
+                raw = as_grey(raw)
+            raw = _cv.resize_area(raw, (h // factor, w // factor))
+        small.append(as_grey(raw).astype(np.float16))
         report()
     found = find_spheres(np.asarray(small, np.float32))
     offset = (factor - 1) / 2.0
@@ -287,15 +290,17 @@ def calibrate(
 
     shape = []
 
-    def shape_of(i, grey):
+    def shape_of(i, raw):
+        if raw.ndim not in (2, 3):
+            raise CalibrationError(f"frame {names[i]!r} is not an image (array of shape {raw.shape})")
         if not shape:
-            shape.append(grey.shape)
-        elif grey.shape != shape[0]:
+            shape.append(raw.shape[:2])
+        elif raw.shape[:2] != shape[0]:
             raise CalibrationError(
-                f"frame {names[i]!r} is {grey.shape[1]}x{grey.shape[0]} but the first frame is "
+                f"frame {names[i]!r} is {raw.shape[1]}x{raw.shape[0]} but the first frame is "
                 f"{shape[0][1]}x{shape[0][0]}: all frames must have one size"
             )
-        return grey
+        return raw
 
     guesses = given if given is not None else _detect(frames, count, detect_size, report, shape_of)
     crops = [[] for _ in guesses]
@@ -306,22 +311,22 @@ def calibrate(
         if not (0 <= r0 < r1 and 0 <= c0 < c1):
             raise ValueError(f"white_patch must be (row0, col0, row1, col1) with row0 < row1, col0 < col1, not {white_patch}")
     for i in range(count):
-        grey = shape_of(i, as_grey(frames[i]))
+        raw = shape_of(i, np.asarray(frames[i]))
         if i == 0:
             for sphere in guesses:
-                if sphere.source.startswith("user") and not sphere.inside_frame(grey.shape):
+                if sphere.source.startswith("user") and not sphere.inside_frame(raw.shape):
                     raise SphereNotFoundError(
                         f"sphere at row {sphere.center[0]:.1f}, col {sphere.center[1]:.1f}, radius "
-                        f"{sphere.radius:.1f} is cut by the frame ({grey.shape[1]}x{grey.shape[0]} pixels)"
+                        f"{sphere.radius:.1f} is cut by the frame ({raw.shape[1]}x{raw.shape[0]} pixels)"
                     )
-                boxes.append(sphere.box(grey.shape, margin=1.3))
+                boxes.append(sphere.box(raw.shape, margin=1.3))
         for s, (r0, c0, r1, c1) in enumerate(boxes):
-            crops[s].append(grey[r0:r1, c0:c1].astype(np.float16))
+            crops[s].append(as_grey(raw[r0:r1, c0:c1]).astype(np.float16))
         if white_patch is not None:
             r0, c0, r1, c1 = (int(v) for v in white_patch)
-            patch = grey[r0:r1, c0:c1]
+            patch = as_grey(raw[r0:r1, c0:c1])
             if patch.size == 0:
-                raise CalibrationError(f"white_patch {white_patch} lies outside the {grey.shape[1]}x{grey.shape[0]} frame")
+                raise CalibrationError(f"white_patch {white_patch} lies outside the {raw.shape[1]}x{raw.shape[0]} frame")
             patch_means.append(float(patch.mean()))
         report()
     image_shape = shape[0]

@@ -34,6 +34,11 @@ from calib.errors import SphereNotFoundError
 from calib.geometry import CurveFit, ellipse_distance, fit_circle, fit_ellipse
 
 
+#: Pixels inside the steepest edge where the inner level is read (outer level: 1.5 px out).
+_INNER_LEVEL = 1.5
+_OUTER_LEVEL = 1.5
+
+
 @dataclass(frozen=True)
 class Sphere:
     """A calibration sphere's silhouette in the image.
@@ -134,14 +139,15 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     polarity = 1.0 if np.sum(strongest) >= 0 else -1.0
     deriv = deriv * polarity
     width = deriv.shape[1]
-    reach = max(2, int(round(1.5 / step)))
+    reach = max(2, int(round(_OUTER_LEVEL / step)))
+    near = max(1, int(round(_INNER_LEVEL / step)))
     index = np.clip(deriv.argmax(axis=1), reach, width - 1 - reach)
     k = np.arange(count)
     strength = deriv[k, index] / step
     # the edge is where the profile crosses halfway between its levels 1.5 px either side
-    low, high = profiles[k, index - reach], profiles[k, index + reach]
+    low, high = profiles[k, index - near], profiles[k, index + reach]
     mid = 0.5 * (low + high)
-    window = np.arange(-reach, reach)
+    window = np.arange(-near, reach)
     before = profiles[k[:, None], index[:, None] + window[None, :]] - mid[:, None]
     after = profiles[k[:, None], index[:, None] + window[None, :] + 1] - mid[:, None]
     crossing = (before * after <= 0) & (before != after)
@@ -257,18 +263,19 @@ def _vote_center(image, start, r_min, r_max):
     if mag.max() <= 0:
         return np.asarray(start, float)
     rows, cols = np.nonzero(mag > np.percentile(mag, 80))
-    if len(rows) > 40000:
-        pick = np.random.default_rng(0).choice(len(rows), 40000, replace=False)
+    if len(rows) > 6000:
+        pick = np.random.default_rng(0).choice(len(rows), 6000, replace=False)
         rows, cols = rows[pick], cols[pick]
     unit_r, unit_c = gr[rows, cols] / mag[rows, cols], gc[rows, cols] / mag[rows, cols]
     radii = np.arange(max(1.0, r_min), r_max + 1, 1.0)
-    accumulator = np.zeros(crop.shape, np.float64)
-    weight = np.sqrt(mag[rows, cols])
+    weight = np.broadcast_to(np.sqrt(mag[rows, cols])[:, None], (len(rows), len(radii)))
+    accumulator = np.zeros(crop.size, np.float64)
     for sign in (1.0, -1.0):
         vr = np.rint(rows[:, None] + sign * unit_r[:, None] * radii[None, :]).astype(np.int64)
         vc = np.rint(cols[:, None] + sign * unit_c[:, None] * radii[None, :]).astype(np.int64)
         ok = (vr >= 0) & (vr < crop.shape[0]) & (vc >= 0) & (vc < crop.shape[1])
-        np.add.at(accumulator, (vr[ok], vc[ok]), np.broadcast_to(weight[:, None], ok.shape)[ok])
+        accumulator += np.bincount(vr[ok] * crop.shape[1] + vc[ok], weights=weight[ok], minlength=crop.size)
+    accumulator = accumulator.reshape(crop.shape)
     accumulator = _cv.gaussian_blur(accumulator.astype(np.float32), 1.5)
     # only centres near the highlights count (within the search radius of the start)
     rr, cc = np.mgrid[0 : crop.shape[0], 0 : crop.shape[1]]
@@ -324,11 +331,13 @@ def fit_silhouette(maximum, median, center, radius, *, source: str = "auto", sea
 
 
 def good_fit(sphere: Sphere, expected: float) -> bool:
-    """Whether a refined silhouette is trustworthy: edges on most of it, a small residual."""
+    """Whether a refined silhouette is trustworthy: edges on most of it, a small residual
+    (to the circle, or to the ellipse when the silhouette is elliptical), the expected size."""
     count = int(np.clip(2 * np.pi * sphere.radius, 90, 1440))
+    rms = sphere.rms if sphere.ellipse is None else min(sphere.rms, sphere.ellipse.rms)
     return (
         len(sphere.edge_points) >= 0.4 * count
-        and sphere.rms <= max(0.35, 0.006 * sphere.radius)
+        and rms <= max(0.35, 0.006 * sphere.radius)
         and abs(sphere.radius - expected) <= 0.12 * expected
     )
 

@@ -67,7 +67,7 @@ class SimulationConfig:
 
     def capture_settings(self, **overrides) -> CaptureSettings:
         """Return sequencer settings matched to these timings."""
-        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.4, watchdog_ms=2000,
+        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.3, watchdog_ms=2000,
                     keepalive_s=0.4, reconnect_timeout_s=5.0, max_shots=6)
         return CaptureSettings(**{**base, **overrides})
 

@@ -211,7 +211,7 @@ def _develop_image(path: Path, dark_path) -> tuple[np.ndarray, int]:
     return (linear * 65535 + 0.5).astype(np.uint16), clipped
 
 
-def flat_gain(white: np.ndarray, *, degree: int = 3) -> np.ndarray:
+def flat_gain(white: np.ndarray, *, degree: int = 4) -> np.ndarray:
     """Return the smooth gain ``(H, W)`` that makes a white-target frame uniform.
 
     The brightness (mean of the channels) is fitted with a 2-D polynomial of ``degree`` on a

@@ -260,10 +260,17 @@ class Dome:
             return self.reconnect(timeout=timeout)
 
     def _resync(self, timeout: float) -> DomeInfo:
-        info = self.handshake(ready_timeout=timeout)
-        if self._watchdog_ms is not None:
-            self.set_watchdog(self._watchdog_ms)
-        return info
+        deadline = time.monotonic() + timeout
+        while True:
+            info = self.handshake(ready_timeout=max(0.1, deadline - time.monotonic()))
+            if self._watchdog_ms is None:
+                return info
+            try:
+                self.set_watchdog(self._watchdog_ms)
+                return info
+            except (DomeResetError, DomeTimeoutError):  # another fault right after the handshake
+                if time.monotonic() >= deadline:
+                    raise
 
     def close(self) -> None:
         """Switch every LED off (best effort) and release the port."""

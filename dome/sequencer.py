@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from dome.driver import Dome
-from dome.errors import CaptureError, DomeConnectionError, DomeError
+from dome.errors import CaptureError, DomeConnectionError, DomeDisconnectedError, DomeError
 from dome.frames import FrameError, FrameInfo, inspect_frame
 from dome.hotfolder import HotFolder
 from dome.session import (RAW_DIR, Journal, frame_name, load_session, session_progress,
@@ -59,7 +59,8 @@ class CaptureSettings:
     frame_timeout_s : float
         Wait for the camera's file after each shot before shooting the same LED again.
     drain_s : float
-        After a reshoot, wait this long for late files of the same LED before moving on.
+        The latest a camera file may come after its shot. After a reshoot, the sequencer waits
+        until the LED's last shot is this old (or every shot has its file) before moving on.
     max_shots : int
         Shots per LED before it is given up (left missing for ``--resume``).
     min_signal : float
@@ -214,7 +215,8 @@ class CaptureSequencer:
         self._frames: dict[int, dict] = {}
         self._dead: list[int] = []
         self._captured: list[int] = []
-        self._last_ping = 0.0
+        self._last_shot = 0.0
+        self._last_check = ""
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, *, progress: Progress | None = None) -> CaptureResult:
@@ -246,7 +248,8 @@ class CaptureSequencer:
         update_session(folder, state="capturing", runs=int(data.get("runs", 0)) + 1)
         self._journal.append("run-start", resumed=bool(before.done or before.dark_done),
                              missing=before.missing, done=sorted(before.done), dead=before.dead,
-                             dome=self.dome.info.model if self.dome.info else None)
+                             dome=self.dome.info.model if self.dome.info else None,
+                             port=self.dome.port, pid=os.getpid())
         self.hot.snapshot()
         for stale in (folder / RAW_DIR).glob(".*.tmp"):
             stale.unlink()
@@ -347,8 +350,10 @@ class CaptureSequencer:
                 self._recover(exc)
                 light_on = False
                 continue
-            if found is None:
-                self._journal.append("no-frame", led=led, shot=fired, timeout_s=s.frame_timeout_s)
+            if found is None or found == "rejected":
+                # the LED stays on: whatever file comes now, late or new, shows this LED
+                self._journal.append("no-frame", led=led, shot=fired, timeout_s=s.frame_timeout_s,
+                                     reason="timeout" if found is None else "bad file")
                 continue
             received += 1
             info, data = found
@@ -366,21 +371,30 @@ class CaptureSequencer:
     def _fire(self, led: int | None, previous: int) -> None:
         self.counts["shots"] += 1
         self._journal.append("shot", led=led, attempt=previous + 1)
+        self._last_shot = time.monotonic()
         self.dome.shutter(pulse_ms=self.settings.pulse_ms)
 
-    def _await_frame(self, timeout: float) -> tuple[FrameInfo, bytes] | None:
-        """Return the first good new frame within ``timeout``; raise _Dark for a black one."""
+    def _await_frame(self, timeout: float) -> tuple[FrameInfo, bytes] | str | None:
+        """Return the first good new frame within ``timeout``; raise _Dark for a black one.
+
+        Returns None on timeout, and ``"rejected"`` as soon as a broken file (truncated, wrong
+        size...) came instead of a good one: the LED is then shot again at once.
+        """
         deadline = time.monotonic() + timeout
         while (left := deadline - time.monotonic()) > 0:
+            rejected = False
             for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                       tick_every=self._tick_every()):
                 checked = self._check_file(path)
                 if checked is None:
+                    rejected = rejected or self._last_check == "rejected"
                     continue
                 info, data = checked
                 if info.signal < self._dark_limit():
                     raise _Dark(info, data)
                 return checked
+            if rejected:
+                return "rejected"
         return None
 
     def _check_file(self, path: Path) -> tuple[FrameInfo, bytes] | None:
@@ -388,14 +402,17 @@ class CaptureSequencer:
             data = path.read_bytes()
             info = inspect_frame(path, expected_size=self._size, data=data)
         except (FrameError, OSError) as exc:
+            self._last_check = "rejected"
             self.counts["rejected"] += 1
             self._journal.append("file-rejected", source=str(path),
                                  reason=getattr(exc, "reason", "unreadable"), message=str(exc))
             return None
         if info.sha256 in self._known:
+            self._last_check = "duplicate"
             self.counts["duplicates"] += 1
             self._journal.append("file-duplicate", source=str(path), sha256=info.sha256)
             return None
+        self._last_check = "ok"
         self._known.add(info.sha256)
         if self._size is None:
             self._size = (info.width, info.height)
@@ -407,7 +424,7 @@ class CaptureSequencer:
 
     def _drain(self, outstanding: int, led: int | None) -> None:
         """Wait for files of shots still in flight; they are journaled as extras, not kept."""
-        deadline = time.monotonic() + self.settings.drain_s
+        deadline = self._last_shot + self.settings.drain_s
         while outstanding > 0 and (left := deadline - time.monotonic()) > 0:
             for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                       tick_every=self._tick_every()):
@@ -552,9 +569,11 @@ class CaptureSequencer:
             if self.counts["recoveries"] > self.settings.max_recoveries:
                 raise CaptureError(f"gave up after {self.settings.max_recoveries} link "
                                    f"recoveries: {exc}") from exc
-            info = self.dome.recover(timeout=self.settings.reconnect_timeout_s)
             try:
+                info = self.dome.recover(timeout=self.settings.reconnect_timeout_s)
                 self.dome.all_off()
+            except DomeDisconnectedError:
+                raise  # the dome stayed away for reconnect_timeout_s: end the run (resumable)
             except DomeConnectionError as again:  # a new fault right away: once more
                 exc = again
                 continue

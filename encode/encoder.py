@@ -28,9 +28,9 @@ import numpy as np
 
 from encode.bundle import Bundle, BundleInfo, jpeg_count, write_bundle
 from encode.errors import InputError
+from encode.fit import quantised_band
 from encode.fit_bases import fit_method
 from encode.images import check_images, read_image_uint8
-from encode.quantise import quantise_planes
 from encode.stack import PixelStack, band_rows_for
 
 __all__ = [
@@ -49,8 +49,9 @@ DEFAULT_PLANES = {"ptm": 18, "lptm": 9, "hsh": 27, "rbf": 18, "bilinear": 18, "y
 _FIXED_PLANES = {"ptm": (9, 18), "lptm": (6, 9), "hsh": (12, 27)}
 #: Interpolation of ``ycc`` bundles (see benchmarks/results/encode_quality.md).
 YCC_BASE = "bilinear"
-#: Default sample budget: 64 MB of float32 samples.
-DEFAULT_SAMPLE_BUDGET = ("MB", 64.0)
+#: Default sample budget: 32 MB of float32 samples (about 58,000 pixels for 48 lights; the
+#: RealRTI scores do not change between 16 and 64 MB).
+DEFAULT_SAMPLE_BUDGET = ("MB", 32.0)
 
 
 def holdout_indices(n: int, k: int | None) -> np.ndarray:
@@ -93,7 +94,9 @@ def parse_sample_budget(value) -> tuple[str, float | int]:
             amount = float("nan")
         unit = "px" if match and match.group(2) == "px" else "MB"
     if unit not in ("MB", "px") or not np.isfinite(amount) or amount <= 0:
-        raise ValueError(f"sample_budget must be a positive number of MB or pixels ('200000px'), got {value!r}")
+        raise ValueError(
+            f"sample_budget must be a positive number of MB or pixels ('200000px'), got {value!r}"
+        )
     return (unit, int(amount)) if unit == "px" else (unit, float(amount))
 
 
@@ -231,7 +234,9 @@ def _min_lights(options: dict) -> int:
         return planes // 3
     if method == "lptm":
         return planes - 3
-    return max(3, -(-planes // 3) if method == "rbf" else 3)
+    if method == "rbf":  # the basis cannot have more components than 3 × lights
+        return max(3, -(-planes // 3))
+    return 3
 
 
 def _parallel(task, count: int, workers: int, tick) -> None:
@@ -251,7 +256,7 @@ def _parallel(task, count: int, workers: int, tick) -> None:
 
 
 def encode_images(
-    paths, lights, *, method: str, progress=None, tmp_dir=None, band_bytes: int = 16 << 20, **options
+    paths, lights, *, method: str, progress=None, tmp_dir=None, band_bytes: int = 4 << 20, **options
 ) -> Bundle:
     """Encode an image stack into an in-memory bundle.
 
@@ -286,7 +291,10 @@ def encode_images(
     held = holdout_indices(len(paths), opts["holdout"])
     fit = np.setdiff1d(np.arange(len(paths)), held)
     if fit.size < _min_lights(opts):
-        raise InputError(f"{method} with {opts['planes']} planes needs at least {_min_lights(opts)} fit lights, got {fit.size}")
+        raise InputError(
+            f"{method} with {opts['planes']} planes needs at least {_min_lights(opts)} fit lights, "
+            f"got {fit.size}"
+        )
     header = check_images(paths)
     height, width = header.height, header.width
     npix, nfit = height * width, int(fit.size)
@@ -309,7 +317,9 @@ def encode_images(
             path = paths[fit[slot]]
             image = read_image_uint8(path, space=opts["space"], profile=opts["colorprofile"])
             if image.shape[:2] != (height, width):
-                raise InputError(f"{path}: decodes to {image.shape[1]}x{image.shape[0]}, expected {width}x{height}")
+                raise InputError(
+                    f"{path}: decodes to {image.shape[1]}x{image.shape[0]}, expected {width}x{height}"
+                )
             stack.write_image(slot, image)
             sample[:, slot, :] = image.reshape(-1, 3)[pick]
 
@@ -331,8 +341,8 @@ def encode_images(
 
         def project(band: int) -> None:
             r0, r1 = stack.bands[band]
-            coeffs = fitted.projector(stack.read_band(band))
-            planes[r0:r1, :, :nplanes] = quantise_planes(coeffs, fitted.scale, fitted.bias).reshape(r1 - r0, width, nplanes)
+            q = quantised_band(fitted.projector, stack.read_band(band), fitted.scale, fitted.bias)
+            planes[r0:r1, :, :nplanes] = q.reshape(r1 - r0, width, nplanes)
 
         _parallel(project, len(stack.bands), opts["workers"], tick)
     finally:

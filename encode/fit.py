@@ -1,7 +1,8 @@
 """Per-pixel coefficient fits: projectors from N light samples to a bundle's coefficient planes.
 
 A projector maps pixels, uint8 or float of shape (npix, N, 3) (N lights, RGB 0..255), to
-coefficients of shape (npix, nplanes) in relight's 0..255 units, ready for quantisation.
+coefficients of shape (npix, nplanes) in relight's 0..255 units, ready for quantisation; its
+``planar`` method takes the stack's band layout (N, 3, npix) instead and gives the same result.
 
 - PTM (rgb) and HSH: least squares of each channel on the light terms, ``c = pinv(A)·b``, with
   plane ``3·term + channel`` (relight-format §1.4, §2.7).
@@ -43,6 +44,7 @@ __all__ = [
     "lptm_projector",
     "response_operator",
     "pca_projector",
+    "quantised_band",
 ]
 
 
@@ -73,6 +75,13 @@ class LinearProjector:
     def __call__(self, pixels) -> np.ndarray:
         x = as_float_pixels(pixels)
         out = x.reshape(x.shape[0], -1) @ self.matrix
+        out += self.offset
+        return out
+
+    def planar(self, band) -> np.ndarray:
+        """Project a band laid out (N, 3, npix): one column of 3N samples per pixel."""
+        x = np.asarray(band).reshape(-1, band.shape[-1]).astype(np.float32)
+        out = x.T @ self.matrix
         out += self.offset
         return out
 
@@ -131,6 +140,15 @@ class LptmProjector:
         gain = np.divide(255.0, total, out=np.zeros_like(total), where=total > 1e-3)
         luminance = x.sum(axis=2) * gain[:, None]
         return np.concatenate([base, luminance @ self.inverse.T.astype(np.float32)], axis=1)
+
+    def planar(self, band) -> np.ndarray:
+        """Project a band laid out (N, 3, npix)."""
+        x = np.asarray(band).astype(np.float32)
+        base = np.tensordot(self.base_weights.astype(np.float32), x, axes=1)  # (3, npix)
+        total = base.sum(axis=0)
+        gain = np.divide(255.0, total, out=np.zeros_like(total), where=total > 1e-3)
+        luminance = x.sum(axis=1) * gain  # (N, npix)
+        return np.concatenate([base, self.inverse.astype(np.float32) @ luminance], axis=0).T
 
 
 def lptm_projector(lights, nterms: int) -> LptmProjector:
@@ -196,3 +214,33 @@ def pca_projector(pre, mean, vectors) -> LinearProjector:
     matrix = pre @ inverse
     offset = -(np.asarray(mean, dtype=np.float64).reshape(-1) @ inverse)
     return LinearProjector(matrix.astype(np.float32), offset.astype(np.float32))
+
+
+def quantised_band(projector, band, scale, bias) -> np.ndarray:
+    """Project a stack band (N, 3, npix) and quantise it: uint8 (npix, P), ``round(c/scale + 255·bias)``.
+
+    For a linear projector the quantisation is folded into its matrix, so the band costs one
+    matrix product and one clamp.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = LinearProjector(np.eye(3, dtype=np.float32), np.zeros(3, np.float32))
+    >>> band = np.array([[[10], [20], [30]]], np.uint8)          # N = 1 light, one pixel
+    >>> quantised_band(p, band, np.array([2.0, 1.0, 1.0]), np.array([0.0, 0.0, 0.9])).tolist()
+    [[5, 20, 255]]
+    """
+    scale = np.asarray(scale, dtype=np.float64)
+    shift = 255.0 * np.asarray(bias, dtype=np.float64) + 0.5  # + 0.5 then truncation rounds
+    if isinstance(projector, LinearProjector):
+        fused = LinearProjector(
+            (projector.matrix / scale).astype(np.float32),
+            (projector.offset / scale + shift).astype(np.float32),
+        )
+        q = fused.planar(band)
+    else:
+        q = projector.planar(band)
+        q /= scale.astype(np.float32)
+        q += shift.astype(np.float32)
+    np.clip(q, 0.0, 255.0, out=q)
+    return q.astype(np.uint8)

@@ -54,9 +54,9 @@ def principal_components(samples, nplanes: int, *, center=None, chunk: int = 327
         Number of components, ``1 <= nplanes <= D``.
     center : array_like of shape (D,), optional
         The point the components are taken about (default: the sample mean). The second moment
-        about it is accumulated in float64, ``chunk`` rows at a time.
+        about it is accumulated in float64 over float32 blocks of ``chunk`` rows.
     chunk : int, optional
-        Rows converted to float64 at once.
+        Rows converted at once.
 
     Returns
     -------
@@ -79,8 +79,9 @@ def principal_components(samples, nplanes: int, *, center=None, chunk: int = 327
         center = total / n
     center = np.asarray(center, dtype=np.float64)
     moment = np.zeros((dim, dim))
+    shift = center.astype(np.float32)
     for r0 in range(0, n, chunk):
-        block = x[r0 : r0 + chunk].astype(np.float64) - center
+        block = x[r0 : r0 + chunk].astype(np.float32) - shift  # float32 products, float64 total
         moment += block.T @ block
     values, vectors = np.linalg.eigh(moment / n)
     order = np.argsort(values)[::-1][:nplanes]

@@ -2,9 +2,11 @@
 
 The encoder decodes every input image once, writes it into a temporary file here and later
 projects the pixels band by band. The file is laid out in row bands; inside a band the N images
-follow each other, so writing one image is one contiguous write per band and reading a band is
-one contiguous read. The file is accessed with ``pread``/``pwrite``, never memory-mapped, so the
-stack's pages live in the OS page cache and do not count toward the process's resident memory.
+follow each other, each as three channel planes, so writing one image is one contiguous write per
+band and reading a band is one contiguous read of an (N, 3, pixels) block: every pixel's 3N
+samples form one column, which a matrix product takes as it is, with no transpose. The file is
+accessed with ``pread``/``pwrite``, never memory-mapped, so the stack's pages live in the OS page
+cache and do not count toward the process's resident memory.
 
 Examples
 --------
@@ -14,8 +16,8 @@ Examples
 ...     for i, image in enumerate(images):
 ...         stack.write_image(i, image)
 ...     band = stack.read_band(1)
->>> stack.bands, band.shape, band[0].tolist() == [images[0, 2, 0].tolist(), images[1, 2, 0].tolist()]
-([(0, 2), (2, 3)], (4, 2, 3), True)
+>>> stack.bands, band.shape, band[:, :, 0].tolist() == [images[0, 2, 0].tolist(), images[1, 2, 0].tolist()]
+([(0, 2), (2, 3)], (2, 3, 4), True)
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 __all__ = ["PixelStack", "band_rows_for"]
@@ -76,30 +79,37 @@ class PixelStack:
     def write_image(self, index: int, image: np.ndarray) -> None:
         """Store image ``index`` (uint8, shape (height, width, 3)); safe to call from several threads."""
         if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
-            raise ValueError(f"image must be uint8 of shape {(self.height, self.width, 3)}, got {image.dtype} {image.shape}")
+            expected = (self.height, self.width, 3)
+            raise ValueError(f"image must be uint8 of shape {expected}, got {image.dtype} {image.shape}")
         if not 0 <= index < self.count:
             raise ValueError(f"index must be in [0, {self.count}), got {index}")
-        image = np.ascontiguousarray(image)
         for b, (r0, r1) in enumerate(self.bands):
-            size = (r1 - r0) * self.width * 3
-            view = memoryview(image[r0:r1].reshape(-1))
+            planes = np.stack(cv2.split(np.ascontiguousarray(image[r0:r1])))
+            size = planes.size
+            view = memoryview(planes.reshape(-1))
             written = 0
             while written < size:
                 written += os.pwrite(self._fd, view[written:], self._offset(b) + index * size + written)
 
-    def read_band(self, band: int) -> np.ndarray:
-        """Return band ``band`` pixel-major: uint8 of shape (rows·width, N, 3), rows in row order."""
+    def read_band(self, band: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Return band ``band`` as uint8 of shape (N, 3, rows·width), pixels in row order.
+
+        ``out``, a uint8 buffer of at least that many values, is filled and reused if given.
+        """
         r0, r1 = self.bands[band]
         npix = (r1 - r0) * self.width
-        buffer = np.empty(self.count * npix * 3, np.uint8)
+        size = self.count * 3 * npix
+        if out is None or out.size < size:
+            out = np.empty(size, np.uint8)
+        buffer = out.reshape(-1)[:size]
         view = memoryview(buffer)
         done = 0
-        while done < buffer.size:
+        while done < size:
             got = os.preadv(self._fd, [view[done:]], self._offset(band) + done)
             if got == 0:
                 raise OSError(f"{self.path}: short read")
             done += got
-        return buffer.reshape(self.count, npix, 3).transpose(1, 0, 2)
+        return buffer.reshape(self.count, 3, npix)
 
     def close(self) -> None:
         """Delete the temporary file and folder (idempotent)."""

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from encode.resample import resample_matrix
-from encode.weights import bilinear_weights, rbf_weights
+from encode.resample import PRIOR_CUTOFF
+from encode.weights import bilinear_weights, octahedral_directions, rbf_weights
 
 __all__ = [
     "SIGMA_AT_100_LIGHTS",
@@ -101,16 +101,38 @@ def loo_rbf_weights(lights, sigma: float) -> np.ndarray:
     return out
 
 
-def loo_bilinear_weights(lights, resolution: int, *, sigma: float, regularisation: float) -> np.ndarray:
-    """Return (N, N) weights predicting each light from the grid resampled from the other lights."""
-    ell = np.asarray(lights, dtype=np.float64)
-    n = ell.shape[0]
-    out = np.zeros((n, n))
+def _loo_priors(lights: np.ndarray, resolution: int, sigma: float) -> np.ndarray:
+    """Return (N, G, N): for each left-out light j, the prior over the other lights (column j zero)."""
+    n = lights.shape[0]
+    nodes = octahedral_directions(resolution)
+    out = np.zeros((n, nodes.shape[0], n))
     for j in range(n):
         others = _without(n, j)
-        m = resample_matrix(ell[others], resolution, sigma=sigma, regularisation=regularisation)
-        out[j, others] = bilinear_weights(ell[j], resolution)[0] @ m
+        out[j][:, others] = rbf_weights(nodes, lights[others], sigma, cutoff=PRIOR_CUTOFF)
     return out
+
+
+def _loo_from_priors(forward: np.ndarray, priors: np.ndarray, regularisation: float) -> np.ndarray:
+    """Solve every leave-one-out resampling at once; row j of the result predicts light j."""
+    n, g = forward.shape
+    keep = 1.0 - np.eye(n)
+    a = forward[None, :, :] * keep[:, :, None]  # (N, N, G): row j of A zeroed
+    at = a.transpose(0, 2, 1)
+    lhs = at @ a + regularisation * np.eye(g)
+    rhs = at @ (np.eye(n)[None] - a @ priors)
+    m = priors + np.linalg.solve(lhs, rhs)  # (N, G, N), column j zero
+    return np.einsum("jg,jgn->jn", forward, m)
+
+
+def loo_bilinear_weights(lights, resolution: int, *, sigma: float, regularisation: float) -> np.ndarray:
+    """Return (N, N) weights predicting each light from the grid resampled from the other lights.
+
+    Row j is ``a(l_j)ᵀ·M₋ⱼ``: the bilinear weights of light j applied to the resampling matrix
+    built without light j (its prior renormalised over the remaining lights).
+    """
+    ell = np.asarray(lights, dtype=np.float64)
+    priors = _loo_priors(ell, resolution, sigma)
+    return _loo_from_priors(bilinear_weights(ell, resolution), priors, regularisation)
 
 
 def _flat(values) -> np.ndarray:
@@ -144,7 +166,8 @@ def loo_psnr(weights, sources, targets) -> float:
     pred = np.asarray(weights, dtype=np.float32) @ src
     np.clip(pred, 0.0, 255.0, out=pred)
     pred -= tgt
-    mse = np.maximum(np.mean(np.square(pred, dtype=np.float64), axis=1), 1e-6)
+    np.square(pred, out=pred)
+    mse = np.maximum(np.add.reduce(pred, axis=1, dtype=np.float64) / pred.shape[1], 1e-6)
     return float(np.mean(10.0 * np.log10(255.0**2 / mse)))
 
 
@@ -155,7 +178,9 @@ def _subsample(samples, max_pixels: int):
     return x
 
 
-def choose_rbf_sigma(reconstruction, samples, lights, *, factors=SIGMA_FACTORS, max_pixels: int = 16384) -> Tuning:
+def choose_rbf_sigma(
+    reconstruction, samples, lights, *, factors=SIGMA_FACTORS, max_pixels: int = 16384
+) -> Tuning:
     """Cross-validate the RBF kernel width.
 
     Parameters
@@ -205,11 +230,13 @@ def choose_bilinear_prior(
     """
     centre = default_sigma(len(lights))
     x = _flat(_subsample(samples, max_pixels))
+    ell = np.asarray(lights, dtype=np.float64)
+    forward = bilinear_weights(ell, resolution)
     rows = []
     for factor in factors:
         sigma = round(float(factor) * centre, 5)
+        priors = _loo_priors(ell, resolution, sigma)
         for k in regularisations:
-            w = loo_bilinear_weights(lights, resolution, sigma=sigma, regularisation=float(k))
-            rows.append((sigma, float(k), loo_psnr(w, x, x)))
+            rows.append((sigma, float(k), loo_psnr(_loo_from_priors(forward, priors, float(k)), x, x)))
     best = max(rows, key=lambda r: r[2])
     return Tuning((best[0], best[1]), best[2], candidates=rows)

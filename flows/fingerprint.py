@@ -32,7 +32,15 @@ from dome.errors import DomeError
 from dome.session import load_session, write_json_atomic
 from flows.settings import PipelineSettings
 
-__all__ = ["RECORD_FILE", "Candidate", "fingerprint", "pending", "read_record", "write_record"]
+__all__ = [
+    "RECORD_FILE",
+    "Candidate",
+    "fingerprint",
+    "make_record",
+    "pending",
+    "read_record",
+    "write_record",
+]
 
 RECORD_FILE = "published.json"
 _CHUNK = 1 << 20
@@ -72,6 +80,21 @@ def read_record(session_dir) -> dict | None:
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
+
+
+def make_record(session_dir, settings: PipelineSettings, *, site_dir, published: dict,
+                fingerprint_hex: str | None = None) -> dict:
+    """The ``published.json`` document: what was published, with the fingerprint it matches.
+
+    ``fingerprint_hex`` is the one computed before the work (``process_pending``); by default
+    it is computed now.
+    """
+    return {
+        **published,
+        "fingerprint": fingerprint_hex or fingerprint(session_dir, settings, site_dir=site_dir),
+        "site": str(Path(site_dir).resolve()),
+        "settings": settings.fingerprint_fields(),
+    }
 
 
 def write_record(session_dir, record: dict) -> Path:

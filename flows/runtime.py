@@ -1,19 +1,21 @@
 """The Prefect environment of the ``rtiflow`` commands.
 
-rtiflow runs on Prefect's *ephemeral* local API by default: the first API call starts a Prefect
-server in a subprocess (SQLite database, no UI) and the process stops it at exit. This module
-prepares that environment before :mod:`prefect` is imported, because Prefect reads its settings
-and configures its logging once, at import:
+By default rtiflow runs on a *local, temporary* Prefect API, as Prefect's own ephemeral mode
+does: a Prefect server in a subprocess (SQLite database, no UI, no scheduler), started for this
+process and stopped when it exits. This module prepares it before :mod:`prefect` is imported,
+because Prefect reads its settings and configures its logging once, at import:
 
 - ``PREFECT_HOME`` points to a folder of the project (``./.rtiflow/prefect`` by default), never
   to the user's ``~/.prefect``; the SQLite database lives there and survives between runs, so
   only the very first start pays for the database migrations.
-- The local server's own output (uvicorn, SQLite lock warnings of its background services,
-  tracebacks at shutdown) goes to ``server.log`` in that folder instead of the terminal, and the
-  server runs in its own session so that Ctrl-C reaches only rtiflow.
-- Prefect's console log handler shows only errors that are not handled by rtiflow (level
-  ``CRITICAL``) unless ``verbose`` is set; flow and task logs still go to the API, where
-  ``prefect`` commands and the UI of a real server show them.
+- The server is started at once, in the background, so that its start-up (10-20 s on a small
+  machine) overlaps the imports of Prefect and of the libraries; ``PREFECT_API_URL`` is set for
+  this process and for every child (Dask workers, subprocesses), which therefore share it.
+- The server's own output (uvicorn, SQLite lock warnings of its background services,
+  tracebacks at shutdown) goes to ``server.log`` in that folder instead of the terminal, and it
+  runs in its own session, so Ctrl-C reaches only rtiflow, which stops it quietly at exit.
+- Prefect's console log handler shows only ``CRITICAL`` records unless ``verbose`` is set (the
+  command line reports errors itself, in one line); flow and task logs still go to the API.
 
 An explicit ``PREFECT_API_URL`` (or ``api_url=``) selects a running Prefect server instead, as
 ``prefect server start`` prints it; schedules need such a server.
@@ -29,10 +31,14 @@ Examples
 from __future__ import annotations
 
 import atexit
+import importlib.util
 import os
+import socket
 import subprocess
 import sys
 import time
+import urllib.error
+import urllib.request
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,9 +61,9 @@ DEFAULT_HOME = Path(".rtiflow") / "prefect"
 #: Name of the global concurrency limit that gives one flow run at a time the dome.
 DOME_LIMIT = "dome"
 
-#: Seconds the ephemeral server may take to start: 10-20 s is usual on a small machine, the first
+#: Seconds the local server may take to start: 10-20 s is usual on a small machine; the first
 #: start with an empty home runs the database migrations and can take much longer.
-STARTUP_TIMEOUT_S = 120
+STARTUP_TIMEOUT_S = 180
 
 
 @dataclass(frozen=True)
@@ -67,37 +73,45 @@ class PrefectRuntime:
     Attributes
     ----------
     home : Path or None
-        ``PREFECT_HOME`` chosen by :func:`configure` (None: left as the environment had it).
+        ``PREFECT_HOME`` chosen by :func:`configure` (None: left as the process had it).
     api_url : str or None
-        URL of a running Prefect server, or None for the ephemeral local API.
+        URL of the API: the local server's or the named server's.
+    local : bool
+        True when rtiflow started the API itself, for this process only.
     log_path : Path or None
-        File that receives the ephemeral server's output.
+        File that receives the local server's output.
     """
 
     home: Path | None
     api_url: str | None
+    local: bool
     log_path: Path | None
 
     @property
     def ephemeral(self) -> bool:
-        """True when the flows run on the ephemeral local API."""
-        return not self.api_url
+        """True when the flows run on a temporary local API (no Prefect server was named)."""
+        return self.local
 
 
 _RUNTIME: PrefectRuntime | None = None
+_SERVER: subprocess.Popen | None = None
 
 
 def describe_api(environ: Mapping[str, str] | None = None) -> str:
-    """Say in words which Prefect API the environment ``environ`` (default ``os.environ``) selects."""
+    """Say in words which Prefect API the environment ``environ`` (default ``os.environ``) names."""
     environ = os.environ if environ is None else environ
     url = environ.get("PREFECT_API_URL")
     return f"Prefect server at {url}" if url else "ephemeral local API"
 
 
 def configure(
-    *, home: str | os.PathLike | None = None, api_url: str | None = None, verbose: bool = False
+    *,
+    home: str | os.PathLike | None = None,
+    api_url: str | None = None,
+    verbose: bool = False,
+    start_server: bool = False,
 ) -> PrefectRuntime:
-    """Prepare Prefect's settings for this process; call it before ``import prefect``.
+    """Prepare Prefect's settings for this process (call it before ``import prefect``).
 
     Parameters
     ----------
@@ -105,55 +119,125 @@ def configure(
         Prefect's home folder. Default: ``$PREFECT_HOME`` if set, else ``./.rtiflow/prefect``.
     api_url : str, optional
         URL of a running Prefect server (``http://127.0.0.1:4200/api``). Default:
-        ``$PREFECT_API_URL`` if set, else the ephemeral local API.
+        ``$PREFECT_API_URL`` if set.
     verbose : bool
         Show Prefect's flow and task logs on the terminal.
+    start_server : bool
+        With no server named, start rtiflow's quiet local server now, in the background (the
+        command line does). Otherwise Prefect starts its own ephemeral server at first use.
 
     Returns
     -------
     PrefectRuntime
-        What was chosen. Calling again returns the first choice: once imported, Prefect does
-        not read its environment again. Inside an active ``prefect_test_harness`` (or any
-        process that imported Prefect first) the environment is left as it is.
+        What was chosen. Once Prefect is imported it does not read its environment again, so a
+        later call only returns the first choice (it may still start the server if Prefect is
+        not imported yet). A process that imported Prefect first (a test harness, a notebook)
+        is left as it is.
     """
     global _RUNTIME
     if api_url is not None and not api_url.startswith(("http://", "https://")):
         raise ValueError(f"api_url must be an http(s) URL, got {api_url!r}")
-    if _RUNTIME is not None:
-        return _RUNTIME
-    if "prefect" in sys.modules:
-        _RUNTIME = PrefectRuntime(home=None, api_url=os.environ.get("PREFECT_API_URL"), log_path=None)
-        return _RUNTIME
     env = os.environ
-    if api_url:
-        env["PREFECT_API_URL"] = api_url
-    url = env.get("PREFECT_API_URL") or None
-    home_path = Path(home if home is not None else env.get("PREFECT_HOME", DEFAULT_HOME)).absolute()
-    home_path.mkdir(parents=True, exist_ok=True)
-    env["PREFECT_HOME"] = str(home_path)
-    env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", str(STARTUP_TIMEOUT_S))
-    # The anonymous usage heartbeat of the local server races the flow runs for the SQLite lock
-    # and prints a traceback when it loses; rtiflow's local API has no use for it.
-    env.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
-    env.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
-    env.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "INFO" if verbose else "CRITICAL")
-    # Results of tasks are file paths, small; keep Prefect's result files inside its home.
-    env.setdefault("PREFECT_RESULTS_LOCAL_STORAGE_PATH", str(home_path / "storage"))
-    log_path = home_path / "server.log"
-    _RUNTIME = PrefectRuntime(home=home_path, api_url=url, log_path=None if url else log_path)
-    if not url:
-        _install_quiet_server(log_path)
+    if _RUNTIME is None:
+        if "prefect" in sys.modules:
+            _RUNTIME = PrefectRuntime(home=None, api_url=env.get("PREFECT_API_URL"), local=False,
+                                      log_path=None)
+            return _RUNTIME
+        if api_url:
+            env["PREFECT_API_URL"] = api_url
+        home_path = Path(home if home is not None else env.get("PREFECT_HOME", DEFAULT_HOME)).absolute()
+        home_path.mkdir(parents=True, exist_ok=True)
+        env["PREFECT_HOME"] = str(home_path)
+        # The anonymous usage heartbeat of a local server races the flow runs for the SQLite
+        # lock and prints a traceback when it loses; rtiflow's local API has no use for it.
+        env.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+        env.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
+        env.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "INFO" if verbose else "CRITICAL")
+        env.setdefault("PREFECT_RESULTS_LOCAL_STORAGE_PATH", str(home_path / "storage"))
+        env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", str(STARTUP_TIMEOUT_S))
+        _RUNTIME = PrefectRuntime(home=home_path, api_url=env.get("PREFECT_API_URL") or None,
+                                  local=False, log_path=None)
+    rt = _RUNTIME
+    if start_server and rt.home is not None and not rt.api_url and "prefect" not in sys.modules:
+        log_path = rt.home / "server.log"
+        url = _start_local_server(log_path)
+        env["PREFECT_API_URL"] = url
+        _RUNTIME = PrefectRuntime(home=rt.home, api_url=url, local=True, log_path=log_path)
     return _RUNTIME
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _start_local_server(log_path: Path) -> str:
+    """Start Prefect's API server (uvicorn) in the background; return its API URL."""
+    global _SERVER
+    spec = importlib.util.find_spec("prefect")
+    if spec is None or not spec.origin:  # pragma: no cover - prefect is a dependency
+        raise RuntimeError("Prefect is not installed: pip install -e .")
+    app_dir = Path(spec.origin).parent.parent
+    port = _free_port()
+    command = [
+        sys.executable, "-m", "uvicorn", "--app-dir", str(app_dir),
+        "--factory", "prefect.server.api.server:create_app",
+        "--host", "127.0.0.1", "--port", str(port), "--log-level", "error", "--lifespan", "on",
+    ]  # fmt: skip
+    env = {**os.environ, "PREFECT_UI_ENABLED": "0", "PREFECT__SERVER_EPHEMERAL": "1",
+           "PREFECT__SERVER_FINAL": "1"}
+    env.pop("PREFECT_API_URL", None)
+    log = open(log_path, "ab")  # noqa: SIM115 - the child writes to it until it stops
+    _SERVER = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                               start_new_session=True)
+    log.close()
+    atexit.register(_stop_local_server)
+    return f"http://127.0.0.1:{port}/api"
+
+
+def _stop_local_server() -> None:
+    global _SERVER
+    server, _SERVER = _SERVER, None
+    if server is None or server.poll() is not None:
+        return
+    server.terminate()
+    try:
+        server.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
+
+
+def _wait_for_local_server(url: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if _SERVER is not None and _SERVER.poll() is not None:
+            log = _RUNTIME.log_path if _RUNTIME else None
+            raise RuntimeError(f"the local Prefect server stopped at start-up (exit code "
+                               f"{_SERVER.returncode}); see {log}")
+        try:
+            with urllib.request.urlopen(f"{url}/health", timeout=2) as reply:
+                if reply.status == 200:
+                    return
+        except (urllib.error.URLError, ConnectionError, TimeoutError, OSError):
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the local Prefect server did not answer within {timeout_s:g} s; "
+                               f"see {_RUNTIME.log_path if _RUNTIME else 'its log'}")
+        time.sleep(0.1)
 
 
 def is_ephemeral() -> bool:
     """True when this process talks to a temporary local API (no Prefect server was named).
 
-    That is the case for the ephemeral API and for ``prefect_test_harness``; schedules need a
-    real server.
+    That is the case for rtiflow's local server and for ``prefect_test_harness``; schedules
+    need a real server.
     """
-    if _RUNTIME is not None and _RUNTIME.home is not None:
-        return _RUNTIME.ephemeral
+    if _RUNTIME is not None and _RUNTIME.local:
+        return True
+    if _RUNTIME is not None and _RUNTIME.home is not None and _RUNTIME.api_url:
+        return False
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL
 
@@ -163,35 +247,45 @@ def is_ephemeral() -> bool:
 
 
 def export_api_url() -> str | None:
-    """Put the URL of the running local API into ``os.environ`` for child processes.
+    """Put the URL of the running API into ``os.environ`` for child processes; return it.
 
     Dask workers and subprocesses inherit the environment, not Prefect's settings; without the
-    URL each would start an ephemeral server of its own. Returns the URL exported, or None when
-    no local server runs (a named server is already in the environment).
+    URL each would start a server of its own. Needed where Prefect's own ephemeral server or
+    test harness runs (rtiflow's local server sets the variable when it starts).
     """
-    from prefect.server.api.server import SubprocessASGIServer
+    from prefect.settings import PREFECT_API_URL
 
-    local = SubprocessASGIServer._instances.get(None)
-    if local is None or not local.running:
-        return None
-    os.environ["PREFECT_API_URL"] = local.api_url
-    return local.api_url
+    url = PREFECT_API_URL.value()
+    if not url:
+        from prefect.server.api.server import SubprocessASGIServer
+
+        local = SubprocessASGIServer._instances.get(None)
+        url = local.api_url if local is not None and local.running else None
+    if url:
+        os.environ["PREFECT_API_URL"] = url
+    return url
 
 
 def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S) -> float:
-    """Start the API now (the ephemeral server, or a check of the remote one); return seconds.
+    """Wait until the API answers (starting Prefect's ephemeral one if needed); return seconds.
 
-    Prefect would start the ephemeral server lazily at the first flow run; starting it here lets
-    the caller time it and makes sure the ``dome`` concurrency limit exists before any flow
-    needs it.
+    Also makes sure the ``dome`` concurrency limit exists before any flow needs it.
     """
     if timeout_s <= 0:
         raise ValueError(f"timeout_s must be positive, got {timeout_s}")
     started = time.perf_counter()
+    if _RUNTIME is not None and _RUNTIME.local and _RUNTIME.api_url:
+        _wait_for_local_server(_RUNTIME.api_url, timeout_s)
     from prefect.client.orchestration import get_client
 
-    with get_client(sync_client=True) as client:
-        client.hello()
+    try:
+        with get_client(sync_client=True) as client:
+            client.hello()
+    except Exception as exc:  # httpx errors: say where, in one line
+        from prefect.settings import PREFECT_API_URL
+
+        where = PREFECT_API_URL.value() or "the ephemeral server"
+        raise RuntimeError(f"no Prefect API answers at {where}: {exc}") from None
     export_api_url()
     ensure_dome_limit()
     return time.perf_counter() - started
@@ -207,48 +301,3 @@ def ensure_dome_limit(name: str = DOME_LIMIT) -> None:
 
     with get_client(sync_client=True) as client:
         client.upsert_global_concurrency_limit_by_name(name, 1)
-
-
-def _install_quiet_server(log_path: Path) -> None:
-    """Register a local-server launcher that sends the server's output to ``log_path``."""
-    from prefect.server.api.server import SubprocessASGIServer  # imports prefect: env is ready
-
-    existing = SubprocessASGIServer._instances.get(None)
-    if existing is not None:
-        return
-
-    class QuietSubprocessServer(SubprocessASGIServer):
-        """Prefect's ephemeral server with its output in a log file and its own session."""
-
-        def _run_uvicorn_command(self) -> subprocess.Popen:
-            from prefect.settings import get_current_settings
-
-            log_path.parent.mkdir(parents=True, exist_ok=True)
-            log = open(log_path, "ab")  # noqa: SIM115 - handed to the child, closed at exit
-            atexit.register(log.close)
-            env = {
-                **os.environ,
-                "PREFECT_UI_ENABLED": "0",
-                "PREFECT__SERVER_EPHEMERAL": "1",
-                "PREFECT__SERVER_FINAL": "1",
-                **get_current_settings().to_environment_variables(exclude_unset=True),
-            }
-            import prefect
-
-            command = [
-                sys.executable, "-m", "uvicorn",
-                "--app-dir", str(prefect.__module_path__.parent),
-                "--factory", "prefect.server.api.server:create_app",
-                "--host", "127.0.0.1", "--port", str(self.port),
-                "--log-level", "error", "--lifespan", "on",
-            ]  # fmt: skip
-            return subprocess.Popen(
-                command,
-                env=env,
-                stdin=subprocess.DEVNULL,
-                stdout=log,
-                stderr=log,
-                start_new_session=True,
-            )
-
-    QuietSubprocessServer()  # registers itself as the default (port None) instance

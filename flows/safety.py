@@ -128,12 +128,12 @@ def _running_dome_runs() -> list[str]:
 def switch_dome_off(flow: Any, flow_run: Any, state: Any) -> None:
     """``on_failure`` / ``on_crashed`` hook: switch all LEDs of the run's dome off.
 
-    The port comes from the flow run's ``port`` parameter; runs without one (simulated domes
-    that are gone with their process) are skipped. The hook never raises: it logs what it could
+    The port comes from the flow run's ``port`` parameter, or the ``port`` of a settings
+    parameter (``capture.port``); runs without one (simulated domes, gone with their process)
+    are skipped. The hook never raises: it logs what it could
     not do.
     """
-    parameters = getattr(flow_run, "parameters", None) or {}
-    port = parameters.get("port")
+    port = _find_port(getattr(flow_run, "parameters", None) or {})
     if not port:
         return
     try:
@@ -144,6 +144,18 @@ def switch_dome_off(flow: Any, flow_run: Any, state: Any) -> None:
         _log.warning("dome on %s switched off after the run ended %s", port, _state_name(state))
     except Exception as exc:  # noqa: BLE001 - a hook must not mask the run's own error
         _log.error("could not switch the dome on %s off: %s", port, exc)
+
+
+def _find_port(parameters: dict) -> str | None:
+    """The ``port`` parameter of a run, at the top level or inside a settings parameter."""
+    if parameters.get("port"):
+        return str(parameters["port"])
+    for value in parameters.values():
+        if isinstance(value, dict) and value.get("port"):
+            return str(value["port"])
+        if getattr(value, "port", None):
+            return str(value.port)
+    return None
 
 
 def _state_name(state: Any) -> str:

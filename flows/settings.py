@@ -19,13 +19,20 @@ pydantic_core._pydantic_core.ValidationError: 1 validation error for PipelineSet
 
 from __future__ import annotations
 
+import time
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["CaptureSpec", "PipelineSettings", "parse_size"]
+__all__ = ["CaptureSpec", "PipelineSettings", "new_session_id", "parse_size"]
 
 METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
+
+
+def new_session_id(prefix: str = "") -> str:
+    """A session id from the clock: ``[prefix-]YYYYMMDD-HHMMSS``."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return f"{prefix}-{stamp}" if prefix else stamp
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -12,6 +12,7 @@ capture          :func:`dome.capture.simulate_capture` / ``capture`` / ``resume`
 develop          :func:`dome.develop.develop_session`                               developed/
 calibrate        :func:`calib.calibrate.calibrate`                                  lights.lp, calib.json
 profile lights   :func:`calib.profile.read_profile`                                 lights.lp, lights.json
+new profile      :func:`calib.calibrate.calibrate`, then ``add_profile_version``      profile version N
 encode           :func:`encode.encoder.encode_folder_to`                            encoded/<method>/
 evaluate         :func:`encode.quality.evaluate_bundle`                             quality.json
 publish          :func:`publish.site.publish_bundle`                                SITE/<object-id>/
@@ -35,7 +36,7 @@ import numpy as np
 from calib.calibrate import calibrate
 from calib.io import ImageStack, led_indices, list_images, stage_bytes
 from calib.lp import format_lp, read_lp
-from calib.profile import read_profile
+from calib.profile import add_profile_version, profile_from_calibration, read_profile
 from calib.report import calibration_document, contact_sheet_png
 from dome.capture import capture, resume_session, simulate_capture, start_session
 from dome.develop import develop_session
@@ -44,7 +45,7 @@ from dome.session import load_session
 from encode.bundle import read_bundle
 from encode.colour import srgb_decode
 from encode.encoder import encode_folder_to
-from encode.images import match_images, read_image
+from encode.images import read_image
 from encode.quality import evaluate_bundle
 from encode.report import write_quality_json
 from flows.settings import CaptureSpec, PipelineSettings
@@ -56,9 +57,11 @@ __all__ = [
     "capture_step",
     "develop_step",
     "encode_step",
+    "lit_frames",
     "evaluate_step",
     "object_id_for",
     "profile_lights_step",
+    "profile_step",
     "publish_step",
 ]
 
@@ -140,13 +143,8 @@ def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
             tmp.unlink(missing_ok=True)
 
 
-def calibrate_step(session_dir, *, spheres=None, progress: Progress = None) -> Path:
-    """Light directions from the spheres in the developed frames: ``lights.lp`` + ``calib.json``.
-
-    Returns the ``.lp`` path. Frames without a usable highlight are left out of the ``.lp``
-    (``calib.json`` says why).
-    """
-    folder = Path(session_dir)
+def _calibrate(folder: Path, spheres, progress: Progress):
+    """Calibrate the developed frames of ``folder``; write lights.lp, calib.json, the sheet."""
     paths = _developed(folder)
     stack = ImageStack(paths)
     cal = calibrate(stack, names=stack.names, spheres=spheres, progress=progress)
@@ -160,7 +158,35 @@ def calibrate_step(session_dir, *, spheres=None, progress: Progress = None) -> P
         (folder / "calib.json", (json.dumps(document, indent=2, allow_nan=False) + "\n").encode()),
         (folder / "calib-contact.png", contact_sheet_png(cal)),
     ])
+    return cal, paths
+
+
+def calibrate_step(session_dir, *, spheres=None, progress: Progress = None) -> Path:
+    """Light directions from the spheres in the developed frames: ``lights.lp`` + ``calib.json``.
+
+    Returns the ``.lp`` path. Frames without a usable highlight are left out of the ``.lp``
+    (``calib.json`` says why). ``spheres``: optional ``(row, col, radius)`` per sphere.
+    """
+    folder = Path(session_dir)
+    _calibrate(folder, spheres, progress)
     return folder / LIGHTS_FILE
+
+
+def profile_step(session_dir, profile, *, spheres=None, dome_diameter_mm: float | None = None,
+                 progress: Progress = None) -> dict:
+    """Calibrate a calibration capture and add the result to a dome profile as a new version.
+
+    The older versions stay in the profile file. Returns ``{"profile", "version", "leds"}``.
+    """
+    folder = Path(session_dir)
+    cal, paths = _calibrate(folder, spheres, progress)
+    leds = led_indices([p.name for p in paths])
+    version = profile_from_calibration(cal, leds, dome_diameter_mm=dome_diameter_mm,
+                                       source=str(folder.resolve()),
+                                       notes=f"rtiflow recalibrate from session {folder.name}")
+    added = add_profile_version(profile, version, label=f"calibration {folder.name}")
+    return {"profile": str(Path(profile).resolve()), "version": int(added.version),
+            "leds": int(len(added.leds))}
 
 
 def profile_lights_step(session_dir, profile, *, version: int | None = None) -> Path:
@@ -184,15 +210,27 @@ def profile_lights_step(session_dir, profile, *, version: int | None = None) -> 
     return folder / LIGHTS_FILE
 
 
+def lit_frames(session_dir) -> tuple[list[Path], np.ndarray]:
+    """The frames ``lights.lp`` lists (paths relative to the session) and their unit lights.
+
+    A calibration may leave frames out (no usable highlight): only the listed ones count.
+    """
+    folder = Path(session_dir)
+    light_file = read_lp(folder / LIGHTS_FILE)
+    paths = [folder / name for name in light_file.names]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise SessionError(f"{folder / LIGHTS_FILE} names frames that do not exist: {missing[:3]}")
+    return paths, light_file.directions
+
+
 def encode_step(session_dir, settings: PipelineSettings, *, progress: Progress = None) -> Path:
     """Encode the developed frames with ``lights.lp`` into ``encoded/<method>/``; return it."""
     folder = Path(session_dir)
-    lights = read_lp(folder / LIGHTS_FILE)
-    matched = match_images(folder / "developed", lights.names, lights.vectors,
-                           source=str(folder / LIGHTS_FILE))
+    paths, lights = lit_frames(folder)
     out = folder / "encoded" / settings.method
     out.parent.mkdir(exist_ok=True)
-    return Path(encode_folder_to(out, matched.paths, matched.lights, method=settings.method,
+    return Path(encode_folder_to(out, paths, lights, method=settings.method,
                                  overwrite=True, progress=progress, **settings.encode_options()))
 
 
@@ -200,9 +238,7 @@ def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path
     """Compare the bundle's renders with the frames at every light: ``quality.json``."""
     folder = Path(session_dir)
     bundle = read_bundle(bundle_dir)
-    lights = read_lp(folder / LIGHTS_FILE)
-    matched = match_images(folder / "developed", lights.names, lights.vectors,
-                           source=str(folder / LIGHTS_FILE))
+    paths, lights = lit_frames(folder)
     record = bundle.info.extra.get("holdout") if isinstance(bundle.info.extra, dict) else None
     held = [int(i) for i in record.get("indices", [])] if isinstance(record, dict) else []
     linear = bundle.info.colorprofile == "RGB"
@@ -210,10 +246,10 @@ def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path
     space = space if space in ("srgb", "linear") else "auto"
 
     def load(i: int) -> np.ndarray:
-        image = read_image(matched.paths[i], space=space)
+        image = read_image(paths[i], space=space)
         return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
 
-    result = evaluate_bundle(bundle, load, matched.lights, names=[p.name for p in matched.paths],
+    result = evaluate_bundle(bundle, load, lights, names=[p.name for p in paths],
                              holdout=held, progress=progress)
     result["bundle"]["path"] = str(bundle_dir)
     return Path(write_quality_json(folder / "quality.json", result))

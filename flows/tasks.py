@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from pathlib import Path
 
 from flows.runtime import configure
 
@@ -37,6 +36,7 @@ __all__ = [
     "encode_task",
     "evaluate_task",
     "profile_lights_task",
+    "profile_task",
     "publish_task",
     "record_task",
     "set_progress_sink",
@@ -78,15 +78,22 @@ def develop_task(session_dir: str, workers: int = 2) -> str:
 
 
 @task(name="calibrate", **_THIN)
-def calibrate_task(session_dir: str) -> str:
-    """Light directions from the spheres; return ``lights.lp``."""
-    return str(steps.calibrate_step(session_dir, progress=_progress("calibrate")))
+def calibrate_task(session_dir: str, spheres: list[tuple[float, float, float]] | None = None) -> str:
+    """Light directions from the spheres (found, or given as (row, col, radius)); return ``lights.lp``."""
+    return str(steps.calibrate_step(session_dir, spheres=spheres, progress=_progress("calibrate")))
 
 
 @task(name="profile-lights", **_THIN)
 def profile_lights_task(session_dir: str, profile: str, version: int | None = None) -> str:
     """Light directions from a dome profile; return ``lights.lp``."""
     return str(steps.profile_lights_step(session_dir, profile, version=version))
+
+
+@task(name="new-profile-version", **_THIN)
+def profile_task(session_dir: str, profile: str, dome_diameter_mm: float | None = None) -> dict:
+    """Calibrate a calibration capture into a new version of ``profile``; return its number."""
+    return steps.profile_step(session_dir, profile, dome_diameter_mm=dome_diameter_mm,
+                              progress=_progress("calibrate"))
 
 
 @task(name="encode", **_THIN)
@@ -115,10 +122,6 @@ def record_task(session_dir: str, settings: PipelineSettings, site_dir: str, pub
     ``fingerprint`` is the one computed before the work (``process_pending``); by default it
     is computed now.
     """
-    record = {
-        **published,
-        "fingerprint": fingerprint or fp.fingerprint(session_dir, settings, site_dir=site_dir),
-        "site": str(Path(site_dir).resolve()),
-        "settings": settings.fingerprint_fields(),
-    }
+    record = fp.make_record(session_dir, settings, site_dir=site_dir, published=published,
+                            fingerprint_hex=fingerprint)
     return str(fp.write_record(session_dir, record))

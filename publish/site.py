@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from publish._fs import atomic_write, fsync_path, fsync_tree, locked
+from publish._fs import fsync_path, fsync_tree, locked
 from publish.assets import copy_viewer
 from publish.bundle import BundleSummary, check_bundle
 from publish.errors import PublishError, SiteError
@@ -154,14 +154,8 @@ def _copy(source: Path, target: Path) -> None:
 def _copy_rasters(summary: BundleSummary, tmp: Path, tile: bool, tile_size: int, quality: int, progress) -> str | None:
     """Copy or tile the planes (and normals) into ``tmp``; return the published normals name."""
     names = list(summary.planes) + ([summary.normals] if summary.normals else [])
-    done = 0
-
-    def step(_done=None, _total=None):
-        if progress is not None:
-            progress(done, len(names))
-
     normals = None
-    for name in names:
+    for done, name in enumerate(names, start=1):
         source = summary.folder / name
         if name.endswith(".dzi"):  # already a pyramid: copy it as it is
             _copy(source, tmp / name)
@@ -174,8 +168,8 @@ def _copy_rasters(summary: BundleSummary, tmp: Path, tile: bool, tile_size: int,
             published = name
         if name == summary.normals:
             normals = published
-        done += 1
-        step()
+        if progress is not None:
+            progress(done, len(names))
     return normals
 
 

@@ -29,10 +29,10 @@ Examples
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from calib.profile import read_profile
 from dome.capture import ALL_FAULTS, capture, resume_session, simulate_capture, start_session
 from dome.driver import Dome
 from dome.errors import CaptureError
@@ -71,41 +71,14 @@ def parse_faults(text: str | None) -> list[str]:
 
 
 def read_profile_leds(path: Path) -> tuple[list[int], dict]:
-    """Return the LED indices of a dome profile JSON and a short reference to the profile.
+    """Return the LED indices of a dome profile (docs/dome-profile.md) and a reference to it.
 
-    Accepted: ``{"id": ..., "leds": [{"index": 1, ...}, ...]}`` or ``"leds": [1, 2, ...]``
-    (docs/dome-profile.md). The calibration package's reader is used when it exists.
+    Raises ``calib.errors.CalibrationError`` (one line, exit code 2) for a bad profile.
     """
-    try:
-        from calib import profile as calib_profile  # the calibration engineer's reader
-    except ImportError:
-        calib_profile = None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ProfileError(f"dome profile {path} not found") from None
-    except (OSError, ValueError) as exc:
-        raise ProfileError(f"dome profile {path}: not readable JSON ({exc})") from None
-    if calib_profile is not None and hasattr(calib_profile, "read_profile"):
-        profile = calib_profile.read_profile(path)  # raises CalibrationError on a bad profile
-        leds = getattr(profile, "indices", None) or getattr(profile, "led_indices", None)
-        if leds is None and hasattr(profile, "leds"):
-            leds = [getattr(led, "index", led) for led in profile.leds]
-        if leds:
-            return [int(i) for i in leds], {"id": getattr(profile, "id", data.get("id")),
-                                             "path": str(path.resolve())}
-    items = data.get("leds") if isinstance(data, dict) else None
-    if not isinstance(items, list) or not items:
-        raise ProfileError(f"dome profile {path}: needs a non-empty 'leds' list")
-    leds = []
-    for n, item in enumerate(items):
-        index = item.get("index") if isinstance(item, dict) else item
-        if not isinstance(index, int) or isinstance(index, bool) or index < 1:
-            raise ProfileError(f"dome profile {path}: leds[{n}] has no positive integer index")
-        leds.append(index)
-    if len(set(leds)) != len(leds):
-        raise ProfileError(f"dome profile {path}: an LED index appears twice")
-    return leds, {"id": data.get("id"), "path": str(path.resolve())}
+    profile = read_profile(path)
+    leds = [int(i) for i in profile.leds]
+    return leds, {"path": str(Path(path).resolve()), "version": profile.version,
+                  "source": profile.source}
 
 
 def register(subparsers) -> argparse.ArgumentParser:

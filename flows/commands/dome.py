@@ -24,13 +24,15 @@ Examples
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
+from calib.profile import DomeProfile, add_profile_version
 from dome.camera import SimulatedCamera, simulated_leds
 from dome.capture import ALL_FAULTS
 from dome.driver import Dome
@@ -123,9 +125,10 @@ def _simulate(args) -> int:
             camera.start()
         with simulator as path:
             if args.profile_out is not None:
-                profile = {"id": f"simulated-{args.leds}", "dome_radius_mm": 250.0,
-                           "leds": [{"index": i, "position_mm": list(p)} for i, p in positions.items()]}
-                args.profile_out.write_text(json.dumps(profile, indent=1) + "\n")
+                xyz = np.asarray(list(positions.values()))
+                design = DomeProfile(leds=list(positions), directions=xyz, positions_mm=xyz,
+                                     dome_diameter_mm=500.0, source="simulated dome design")
+                add_profile_version(args.profile_out, design, label=f"simulated-{args.leds}")
             print(path, flush=True)
             if simulator.dead_leds:
                 print(f"dead LEDs: {', '.join(map(str, simulator.dead_leds))}", file=sys.stderr)

@@ -65,7 +65,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                         help="bilinear Tikhonov weight (default: cross-validated)")
     parser.add_argument("--resolution", type=int, default=8, metavar="R", help="bilinear grid side")
     parser.add_argument("--holdout", type=int, metavar="K", help="leave every K-th light out of the fit")
-    parser.add_argument("--sample-budget", default="64", metavar="MB",
+    parser.add_argument("--sample-budget", default="32", metavar="MB",
                         help="pixel sample for the fit: megabytes, or pixels with a 'px' suffix")
     parser.add_argument("--workers", type=int, default=2, metavar="N", help="threads for decoding and projecting")
     parser.add_argument("--lp", type=Path, metavar="FILE", help="the light file (default: the one .lp in INPUT_DIR)")

@@ -50,8 +50,20 @@ export async function fetchChecked(url, { as = "json", timeout = FETCH_TIMEOUT_M
 }
 
 // Decode an image without any colour conversion: the texels are coefficients, not colours.
+// createImageBitmap decodes off the main thread with colour conversion and premultiplication
+// off (the same contract as UNPACK_COLORSPACE_CONVERSION_WEBGL = NONE, which the renderer also
+// sets for the <img> fallback).
 export async function loadImage(url, { timeout = FETCH_TIMEOUT_MS } = {}) {
   const blob = await fetchChecked(url, { as: "blob", timeout });
+  if (typeof createImageBitmap === "function") {
+    try {
+      return await createImageBitmap(blob, {
+        colorSpaceConversion: "none", premultiplyAlpha: "none", imageOrientation: "from-image",
+      });
+    } catch (err) {
+      // fall through to <img>
+    }
+  }
   const objectUrl = URL.createObjectURL(blob);
   try {
     const img = new Image();
@@ -67,6 +79,10 @@ export async function loadImage(url, { timeout = FETCH_TIMEOUT_MS } = {}) {
     // The decoded image stays usable after the blob URL is revoked.
     setTimeout(() => URL.revokeObjectURL(objectUrl), 0);
   }
+}
+
+export function imageSize(image) {
+  return [image.naturalWidth || image.width, image.naturalHeight || image.height];
 }
 
 export function parseDzi(text, url) {
@@ -156,9 +172,11 @@ export async function openBundle(baseUrl) {
       manifest = again;
     }
   }
-  const info = await fetchChecked(base + "info.json");
+  const [info, metadata] = await Promise.all([
+    fetchChecked(base + "info.json"),
+    fetchChecked(base + "metadata.json", { optional: true }),
+  ]);
   if (!info || typeof info !== "object") throw new LoadError(base + "info.json", "not a bundle description");
-  const metadata = await fetchChecked(base + "metadata.json", { optional: true });
   const nplanes = info.colorspace === "mycc" && Array.isArray(info.yccplanes)
     ? info.yccplanes.reduce((a, b) => a + b, 0) : info.nplanes;
   const njpegs = Math.ceil(nplanes / 3);
@@ -168,6 +186,9 @@ export async function openBundle(baseUrl) {
     const text = await fetchChecked(base + "plane_0.dzi", { as: "text", optional: kind !== "deepzoom" });
     if (text !== null) {
       dzi = parseDzi(text, base + "plane_0.dzi");
+      if (dzi.width !== info.width || dzi.height !== info.height) {
+        throw new LoadError(base + "plane_0.dzi", `is ${dzi.width}×${dzi.height}, info.json says ${info.width}×${info.height}`);
+      }
       kind = "deepzoom";
     } else {
       kind = "image";

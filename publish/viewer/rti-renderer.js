@@ -6,7 +6,7 @@
 // premultiplication: they hold coefficients, so no colour management may touch them. The
 // fragment shader evaluates   rgb = base + Σ_p ((t_p − bias_p)·scale_p)·W_p   (rti-weights.js).
 
-import { loadImage } from "./rti-layout.js";
+import { imageSize, loadImage } from "./rti-layout.js";
 
 const VERTEX = `#version 300 es
 uniform vec4 u_rect;   // x0, y0, x1, y1 in device pixels, origin top-left
@@ -119,8 +119,8 @@ export class Renderer {
     gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
     gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
-    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, layer, image.naturalWidth, image.naturalHeight, 1,
-      gl.RGB, gl.UNSIGNED_BYTE, image);
+    const [w, h] = imageSize(image);
+    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, layer, w, h, 1, gl.RGB, gl.UNSIGNED_BYTE, image);
   }
 
   finish(tex) {
@@ -246,15 +246,19 @@ export class TileStore {
     tile.pending.delete(raster);
     if (!this.tiles.has(tile.key)) return; // evicted meanwhile
     const { x0, y0, x1, y1 } = tile.box;
-    if (image.naturalWidth !== x1 - x0 || image.naturalHeight !== y1 - y0) {
+    const [iw, ih] = imageSize(image);
+    if (iw !== x1 - x0 || ih !== y1 - y0) {
       tile.failed = true;
-      this.onError(new Error(`${url} is ${image.naturalWidth}×${image.naturalHeight} pixels, expected ${x1 - x0}×${y1 - y0}`));
+      this.onError(new Error(`${url} is ${iw}×${ih} pixels, expected ${x1 - x0}×${y1 - y0}`));
       return;
     }
     try {
       if (!tile.tex) tile.tex = this.renderer.createTexture(x1 - x0, y1 - y0);
       const layer = raster === "normals" ? this.renderer.layerCount - 1 : Number(raster.slice(6));
+      const t0 = performance.now();
       this.renderer.upload(tile.tex, layer, image);
+      this.uploadMs = (this.uploadMs || 0) + performance.now() - t0;
+      if (typeof image.close === "function") image.close();
     } catch (err) {
       tile.failed = true;
       this.onError(err);
@@ -264,7 +268,9 @@ export class TileStore {
     const planesDone = this.planeRasters.every((r) => tile.loaded.has(r));
     const becameReady = planesDone && (!tile.ready || raster === "normals");
     if (becameReady) {
+      const t0 = performance.now();
       this.renderer.finish(tile.tex);
+      this.mipmapMs = (this.mipmapMs || 0) + performance.now() - t0;
       tile.ready = true;
       tile.normalsReady = tile.loaded.has("normals");
     }

@@ -9,6 +9,8 @@
 import { makeModel, normalizeLight } from "./rti-weights.js";
 import { openBundle } from "./rti-layout.js";
 import { Renderer, TileStore } from "./rti-renderer.js";
+import { describeLight, showMetadata } from "./rti-panel.js";
+import { setupPointer } from "./rti-input.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -31,7 +33,8 @@ const state = {
   isReady: false,
   canvasSize: [0, 0],
 };
-const stats = { frames: 0, draws: 0 };
+const stats = { frames: 0, draws: 0, drawMs: 0 };
+const marks = {}; // performance.now() of the steps of the first frame
 let waiters = [];
 let frameQueued = false;
 
@@ -48,6 +51,10 @@ const api = {
   get info() { return state.bundle && state.bundle.info; },
   get layout() { return state.bundle && state.bundle.layout; },
   get tileRequests() { return state.store ? state.store.requested : 0; },
+  get timing() {
+    const st = state.store || {};
+    return { ...marks, uploadMs: st.uploadMs || 0, mipmapMs: st.mipmapMs || 0, drawMs: stats.drawMs };
+  },
 };
 window.rtiViewer = api;
 
@@ -115,6 +122,7 @@ function drawFrame() {
   const needNormals = state.display === "normals";
   store.want(wanted, { normals: needNormals });
   const usable = (t) => t && t.ready && (!needNormals || t.normalsReady);
+  const drawStart = performance.now();
   state.renderer.begin();
   for (let l = 0; l < level; l++) { // coarser tiles already loaded stand in while finer ones load
     for (const [lv, c, r] of visibleTiles(l)) {
@@ -122,12 +130,16 @@ function drawFrame() {
       if (usable(t)) drawTile(t, layout.levels[l].factor);
     }
   }
-  let complete = true;
+  const missing = new Set();
   for (const [lv, c, r] of wanted) {
     const t = store.get(lv, c, r);
     if (usable(t)) drawTile(t, layout.levels[level].factor);
-    else complete = false;
+    else missing.add(store.key(lv, c, r));
   }
+  const complete = missing.size === 0;
+  state.missing = missing;
+  state.needNormals = needNormals;
+  state.lastDraw = performance.now();
   stats.draws++;
   updateZoomLabel();
   if (!complete) {
@@ -136,14 +148,34 @@ function drawFrame() {
     return;
   }
   state.renderer.gl.finish();
+  stats.drawMs += performance.now() - drawStart;
   stats.frames++;
   $("rti-status").textContent = "";
   const done = waiters;
   waiters = [];
   for (const w of done) w.resolve(api.getLight());
   if (!state.isReady) {
+    marks.ready = performance.now();
     state.isReady = true;
     resolveReady(api.getLight());
+  }
+}
+
+// A tile arrived. Redraw at once when it completes the frame; otherwise show the progress at
+// most every PARTIAL_MS, so that (with software GL) drawing does not starve image decoding.
+const PARTIAL_MS = 400;
+function onTileArrived(tile) {
+  if (!tile.ready || (state.needNormals && !tile.normalsReady)) return;
+  if (!state.missing) return requestDraw();
+  state.missing.delete(tile.key);
+  if (state.missing.size === 0) return requestDraw();
+  const wait = PARTIAL_MS - (performance.now() - (state.lastDraw || 0));
+  if (wait <= 0) return requestDraw();
+  if (!state.partialTimer) {
+    state.partialTimer = setTimeout(() => {
+      state.partialTimer = null;
+      requestDraw();
+    }, wait);
   }
 }
 
@@ -248,14 +280,6 @@ function updateZoomLabel() {
 
 // ------------------------------------------------------------------ light
 
-function describeLight([x, y, z]) {
-  const elevation = Math.round((Math.asin(Math.min(1, Math.max(-1, z))) * 180) / Math.PI);
-  if (Math.hypot(x, y) < 0.05) return "light from the front";
-  const names = ["right", "upper right", "top", "upper left", "left", "lower left", "bottom", "lower right"];
-  const octant = Math.round(((Math.atan2(y, x) * 180) / Math.PI + 360) % 360 / 45) % 8;
-  return `light from the ${names[octant]}, ${elevation}° above the surface`;
-}
-
 function updateLightWidget() {
   const [x, y] = state.light;
   const dot = $("rti-light-dot"), ray = $("rti-light-ray");
@@ -327,98 +351,25 @@ function toggleInfo(show) {
   $("rti-info-button").setAttribute("aria-expanded", String(visible));
 }
 
-// ------------------------------------------------------------------ pointer input
+// ------------------------------------------------------------------ input
 
-function setupPointer() {
-  const canvas = $("rti-canvas");
-  const pointers = new Map();
-  let action = null; // "light" | "pan" | "pinch"
-  let pinch = null;
-  const devicePoint = (e) => {
-    const rect = canvas.getBoundingClientRect();
-    const dpr = state.canvasSize[0] / Math.max(1, rect.width);
-    return [(e.clientX - rect.left) * dpr, (e.clientY - rect.top) * dpr];
-  };
-  const pinchState = () => {
-    const pts = [...pointers.values()];
-    return {
-      cx: (pts[0][0] + pts[1][0]) / 2, cy: (pts[0][1] + pts[1][1]) / 2,
-      d: Math.hypot(pts[0][0] - pts[1][0], pts[0][1] - pts[1][1]) || 1,
-    };
-  };
-  canvas.addEventListener("pointerdown", (e) => {
-    if (!state.bundle) return;
-    canvas.setPointerCapture(e.pointerId);
-    canvas.focus({ preventScroll: true });
-    pointers.set(e.pointerId, devicePoint(e));
-    if (pointers.size === 2) {
-      action = "pinch";
-      pinch = pinchState();
-    } else if (pointers.size === 1) {
-      const pan = state.tool === "pan" || e.shiftKey || e.button === 1 || e.button === 2;
-      action = pan ? "pan" : "light";
-      if (action === "light") lightFromCanvasEvent(e);
-      canvas.classList.toggle("rti-grabbing", pan);
-    }
-    e.preventDefault();
-  });
-  canvas.addEventListener("pointermove", (e) => {
-    if (!pointers.has(e.pointerId)) return;
-    const prev = pointers.get(e.pointerId);
-    const now = devicePoint(e);
-    pointers.set(e.pointerId, now);
-    if (action === "pinch" && pointers.size >= 2) {
-      const next = pinchState();
-      state.view.ox += next.cx - pinch.cx;
-      state.view.oy += next.cy - pinch.cy;
-      zoomAt(next.d / pinch.d, next.cx, next.cy);
-      pinch = next;
-    } else if (action === "pan") {
-      state.view.ox += now[0] - prev[0];
-      state.view.oy += now[1] - prev[1];
-      state.viewMode = "free";
-      clampPan();
-      requestDraw();
-    } else if (action === "light") {
-      lightFromCanvasEvent(e);
-    }
-  });
-  const end = (e) => {
-    pointers.delete(e.pointerId);
-    if (pointers.size === 0) action = null;
-    else if (action === "pinch") action = "pan";
-    canvas.classList.remove("rti-grabbing");
-  };
-  canvas.addEventListener("pointerup", end);
-  canvas.addEventListener("pointercancel", end);
-  canvas.addEventListener("contextmenu", (e) => e.preventDefault());
-  canvas.addEventListener("wheel", (e) => {
-    e.preventDefault();
-    const unit = e.deltaMode === 1 ? 16 : e.deltaMode === 2 ? 400 : 1;
-    const [px, py] = devicePoint(e);
-    zoomAt(Math.exp(-e.deltaY * unit * 0.0015), px, py);
-  }, { passive: false });
-  canvas.addEventListener("dblclick", (e) => {
-    const [px, py] = devicePoint(e);
-    zoomAt(e.shiftKey ? 0.5 : 2, px, py);
-  });
-
-  const widget = $("rti-light");
-  let widgetDrag = false;
-  const fromWidget = (e) => {
-    const rect = widget.querySelector("svg").getBoundingClientRect();
-    lightFromPoint(e.clientX - rect.left, e.clientY - rect.top, rect.width / 2, rect.height / 2, rect.width * 0.44);
-  };
-  widget.addEventListener("pointerdown", (e) => {
-    widget.setPointerCapture(e.pointerId);
-    widgetDrag = true;
-    fromWidget(e);
-    e.preventDefault();
-  });
-  widget.addEventListener("pointermove", (e) => { if (widgetDrag) fromWidget(e); });
-  widget.addEventListener("pointerup", () => { widgetDrag = false; });
-  widget.addEventListener("pointercancel", () => { widgetDrag = false; });
-}
+const controls = {
+  active: () => !!state.bundle,
+  tool: () => state.tool,
+  deviceScale: (cssWidth) => state.canvasSize[0] / Math.max(1, cssWidth),
+  lightAt: (e) => lightFromCanvasEvent(e),
+  getLight: () => state.light.slice(),
+  setLight: (x, y, z) => setLightNow(x, y, z),
+  lightFromPoint,
+  zoomAt,
+  panBy(dx, dy) {
+    state.view.ox += dx;
+    state.view.oy += dy;
+    state.viewMode = "free";
+    clampPan();
+    requestDraw();
+  },
+};
 
 function nudgeLight(dx, dy) {
   let [x, y] = state.light;
@@ -462,54 +413,6 @@ function setupButtons() {
   $("rti-info-close").addEventListener("click", () => toggleInfo(false));
 }
 
-// ------------------------------------------------------------------ metadata (as text only)
-
-const LABELS = [
-  ["object", "Object"], ["institution", "Institution"], ["creator", "Creator"],
-  ["capture_date", "Captured"], ["licence", "Licence"], ["credit", "Credit"], ["description", "Description"],
-];
-
-function addRow(list, label, value) {
-  const dt = document.createElement("dt");
-  const dd = document.createElement("dd");
-  dt.textContent = label;
-  dd.textContent = value;
-  list.append(dt, dd);
-}
-
-function textOf(value) {
-  return typeof value === "string" ? value : typeof value === "number" && Number.isFinite(value) ? String(value) : null;
-}
-
-function showMetadata(bundle, model) {
-  const meta = bundle.metadata && typeof bundle.metadata === "object" ? bundle.metadata : {};
-  const title = textOf(meta.title) || "Relightable image";
-  $("rti-title").textContent = title;
-  document.title = `${title} — relightable image`;
-  $("rti-subtitle").textContent = [textOf(meta.object), textOf(meta.institution)].filter(Boolean).join(" · ");
-  const list = $("rti-meta");
-  list.replaceChildren();
-  const known = new Set(["title", ...LABELS.map(([k]) => k)]);
-  for (const [key, label] of LABELS) {
-    const value = textOf(meta[key]);
-    if (value) addRow(list, label, value);
-  }
-  for (const [key, raw] of Object.entries(meta)) {
-    const value = textOf(raw);
-    if (!known.has(key) && value) addRow(list, key.replace(/_/g, " "), value);
-  }
-  if (!list.children.length) addRow(list, "Object", title);
-  const tech = $("rti-tech");
-  tech.replaceChildren();
-  const names = { ptm: "PTM", hsh: "HSH", sh: "SH", rbf: "RBF", bilinear: "Bilinear" };
-  addRow(tech, "Encoding", `${names[model.type]} · ${model.colorspace.toUpperCase()} · ${model.nplanes} planes`);
-  addRow(tech, "Size", `${model.width} × ${model.height} px`);
-  addRow(tech, "Layout", bundle.layout.kind === "deepzoom" ? `DeepZoom, ${bundle.layout.levels.length} levels` : "single images");
-  if (model.type === "rbf") {
-    addRow(tech, "Light model", model.kernel === "sigma" ? `Gaussian, σ = ${bundle.info.sigma}` : "adaptive (OpenLIME)");
-  }
-}
-
 // ------------------------------------------------------------------ start
 
 function initialLight() {
@@ -524,15 +427,17 @@ function initialLight() {
 async function start() {
   setupButtons();
   setupKeys();
-  setupPointer();
+  setupPointer($("rti-canvas"), $("rti-light"), controls);
   setLightNow(...initialLight());
+  marks.start = performance.now();
   const bundle = await openBundle(params.get("bundle") || "./");
+  marks.opened = performance.now();
   const kernel = params.get("rbf") === "adaptive" ? "adaptive" : "sigma";
   const model = makeModel(bundle.info, { rbfKernel: kernel });
   const layerCount = model.njpegs + ("normals" in bundle.rasters ? 1 : 0);
   state.bundle = bundle;
   state.model = model;
-  showMetadata(bundle, model);
+  showMetadata(bundle, model, $);
   $("rti-normals").hidden = !("normals" in bundle.rasters);
   const mode = params.get("mode");
   if (mode === "normals" && "normals" in bundle.rasters) state.display = "normals";
@@ -542,7 +447,7 @@ async function start() {
   state.renderer = new Renderer(canvas, model, layerCount);
   state.renderer.setLight(model.uniforms(...state.light));
   state.store = new TileStore(state.renderer, bundle.layout, bundle.base, bundle.rasters, {
-    onTile: () => requestDraw(),
+    onTile: onTileArrived,
     onError: fail,
   });
   canvas.addEventListener("webglcontextlost", (e) => {

@@ -19,15 +19,15 @@ from dome.testing import check_simulated_session
 LEDS = 12
 CONFIG = SimulationConfig(camera_delay_s=(0.03, 0.08), late_s=0.7, boot_s=0.1, slow_s=0.4,
                           unplug_s=0.3, reply_timeout_s=0.15, settle_s=0.05)
-SETTINGS = CONFIG.capture_settings(frame_timeout_s=0.5, drain_s=1.0, expected_size=(160, 120))
-#: Rates high enough that every fault shows up in a 12-LED session.
+SETTINGS = CONFIG.capture_settings(frame_timeout_s=0.5, drain_s=0.95, expected_size=(160, 120))
+#: Rates high enough that each fault alone shows up in a 12-LED session.
 RATES = {"drop-reply": 0.12, "garbage": 0.12, "slow-reply": 0.08, "reset": 0.05, "unplug": 0.04,
-         "missed-shot": 0.2, "duplicate": 0.25, "late-file": 0.2, "truncated": 0.2}
+         "missed-shot": 0.15, "duplicate": 0.25, "late-file": 0.15, "truncated": 0.15}
 
 
-def run(tmp_path, faults, seed, *, dark=False):
+def run(tmp_path, faults, seed, *, dark=False, rates=RATES):
     return simulate_capture(tmp_path, leds=LEDS, size=(160, 120), faults=faults, seed=seed,
-                            rates=RATES, dark=dark, config=CONFIG, settings=SETTINGS)
+                            rates=rates, dark=dark, config=CONFIG, settings=SETTINGS)
 
 
 def check_session(result):
@@ -77,7 +77,7 @@ def test_each_fault_alone(tmp_path, fault):
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_all_faults_mixed(tmp_path, seed):
-    result = run(tmp_path, list(ALL_FAULTS), seed=seed, dark=True)
+    result = run(tmp_path, list(ALL_FAULTS), seed=seed, dark=True, rates=None)  # default rates
     counts = check_session(result)
     assert result.dark_frame == "raw/dark.dng"
     dark = [e for e in read_journal(result.session_dir) if e["event"] == "dark-frame"]

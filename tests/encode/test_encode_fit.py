@@ -129,3 +129,12 @@ def test_fit_method_records_how_widths_were_chosen():
     assert len(half.extra["prior"]["candidates"]) == 5
     rbf = fit_method(sample, LIGHTS, method="ycc", planes=9, ycc_planes=(3, 3), ycc_base="rbf")
     assert rbf.info["type"] == "rbf" and rbf.info["colorspace"] == "mycc" and rbf.info["sigma"] > 0
+
+
+def test_planar_projection_matches_pixel_major():
+    pixels = RNG.integers(0, 256, size=(50, len(LIGHTS), 3), dtype=np.uint8)
+    band = np.ascontiguousarray(pixels.transpose(1, 2, 0))  # (N, 3, npix), the stack's layout
+    for projector in (polynomial_projector(hsh_weights(LIGHTS, 9)), lptm_projector(LIGHTS, 6),
+                      pca_projector(response_operator(len(LIGHTS), ycc=True), np.full((len(LIGHTS), 3), 9.0),
+                                    RNG.normal(size=(4, len(LIGHTS), 3)))):
+        np.testing.assert_allclose(projector.planar(band), projector(pixels), rtol=1e-4, atol=1e-3)

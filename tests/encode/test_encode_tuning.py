@@ -105,3 +105,11 @@ def test_bilinear_prior_chosen_by_loo_is_near_best_at_new_lights():
 
     scores = {(s, k): test_psnr(s, k) for s, k, _ in tuning.candidates}
     assert scores[tuning.value] > max(scores.values()) - 0.5
+
+
+def test_batched_loo_bilinear_equals_refitting_without_each_light():
+    w = loo_bilinear_weights(FIT, 6, sigma=0.25, regularisation=0.05)
+    for j in (0, 17, 39):
+        others = np.delete(np.arange(40), j)
+        m = resample_matrix(FIT[others], 6, sigma=0.25, regularisation=0.05)
+        np.testing.assert_allclose(w[j, others], bilinear_weights(FIT[j], 6)[0] @ m, atol=1e-12)

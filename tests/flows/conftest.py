@@ -2,13 +2,15 @@
 
 PREFECT_HOME goes to a temporary folder before Prefect is imported, and one session-scoped
 ``prefect_test_harness`` (a real Prefect server in a subprocess, SQLite in a temporary folder)
-serves every test in tests/flows: it takes 10-20 s to start on a small machine, so it starts
-once. Its URL is exported to the environment so that Dask workers and ``rtiflow`` subprocesses
+serves every flow test: it takes 10-20 s to start on a small machine, so it starts once, and
+only for the modules that ask for it (``pytestmark = pytest.mark.usefixtures("prefect_server")``)
+— the command-line tests of the libraries that live in tests/flows do not pay for it. Its URL is exported to the environment so that Dask workers and ``rtiflow`` subprocesses
 started by the tests use it too instead of starting servers of their own.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import sys
@@ -18,13 +20,14 @@ from pathlib import Path
 import pytest
 
 _HOME = Path(tempfile.mkdtemp(prefix="rtiflow-prefect-home-"))
+atexit.register(shutil.rmtree, _HOME, ignore_errors=True)
 if "prefect" not in sys.modules:
     os.environ["PREFECT_HOME"] = str(_HOME)
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "WARNING")
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="session")
 def prefect_server():
     """Start the Prefect test server once; yield its API URL."""
     from prefect.settings import (
@@ -46,4 +49,3 @@ def prefect_server():
         os.environ.pop("PREFECT_API_URL", None)
     else:
         os.environ["PREFECT_API_URL"] = saved
-    shutil.rmtree(_HOME, ignore_errors=True)

@@ -21,6 +21,8 @@ from flows.safety import (
 
 ATTEMPTS: dict[str, int] = {}
 
+pytestmark = pytest.mark.usefixtures("prefect_server")
+
 
 @task(retries=3, retry_delay_seconds=0, retry_condition_fn=retry_transient)
 def flaky(kind: str, fail_times: int) -> int:

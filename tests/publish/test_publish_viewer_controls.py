@@ -138,3 +138,36 @@ def test_metadata_panel_shows_the_fields_as_text(viewer_url, page, goto_viewer):
     }
     tech = dict(zip(page.locator("#rti-tech dt").all_text_contents(), page.locator("#rti-tech dd").all_text_contents()))
     assert tech["Encoding"] == "Bilinear · MRGB · 18 planes" and tech["Size"] == "160 × 120 px"
+
+
+def test_touch_moves_the_light_and_pinch_zooms(viewer_url, browser):
+    url, _, _ = viewer_url
+    context = browser.new_context(viewport={"width": 480, "height": 400}, device_scale_factor=1, has_touch=True)
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_function("window.rtiViewer !== undefined")
+    page.evaluate("window.rtiViewer.ready")
+    cdp = context.new_cdp_session(page)
+    box = page.locator("#rti-canvas").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    radius = min(box["width"], box["height"]) / 2
+
+    def touch(kind, *points):
+        cdp.send("Input.dispatchTouchEvent", {
+            "type": kind, "touchPoints": [{"x": x, "y": y, "id": i} for i, (x, y) in enumerate(points)]})
+
+    touch("touchStart", (cx, cy))
+    touch("touchMove", (cx - 0.25 * radius, cy - 0.25 * radius))
+    touch("touchMove", (cx - 0.5 * radius, cy - 0.3 * radius))
+    touch("touchEnd")
+    x, y, _ = page.evaluate("window.rtiViewer.frame()")
+    assert x == pytest.approx(-0.5, abs=0.03) and y == pytest.approx(0.3, abs=0.03)
+    before = page.evaluate("window.rtiViewer.getView()")
+    touch("touchStart", (cx - 40, cy), (cx + 40, cy))
+    touch("touchMove", (cx - 60, cy), (cx + 60, cy))
+    touch("touchMove", (cx - 80, cy), (cx + 80, cy))
+    touch("touchEnd")
+    after = page.evaluate("window.rtiViewer.frame().then(() => window.rtiViewer.getView())")
+    assert after["scale"] == pytest.approx(2 * before["scale"], rel=0.05)
+    assert page.evaluate("window.rtiViewer.getLight()")[:2] == pytest.approx([x, y]), "a pinch must not move the light"
+    context.close()

@@ -25,7 +25,7 @@ def tiled(bundle_factory, site):
     folder, url = site
     result = publish_bundle(bundle_dir, folder, "tiled", tiles=True, tile_size=256)
     assert result.tiled and result.manifest["layout"] == "deepzoom"
-    return result, f"{url}tiled/index.html"
+    return result, f"{url}tiled/index.html", bundle_dir, folder
 
 
 def _expected(level, x0, y0, x1, y1, planes=3):
@@ -48,7 +48,7 @@ def _tiles(urls):
 
 
 def test_viewer_loads_only_visible_tiles_of_the_right_level(tiled, browser, read_canvas):
-    result, url = tiled
+    result, url, bundle_dir, site_folder = tiled
     context = browser.new_context(viewport={"width": 640, "height": 480}, device_scale_factor=1)
     page = context.new_page()
     requests = []
@@ -87,4 +87,14 @@ def test_viewer_loads_only_visible_tiles_of_the_right_level(tiled, browser, read
     assert shown - first
     assert _tiles(requests) == shown - first
     assert page.evaluate("window.rtiViewer.getView().scale") == 2
+
+    # One page stays on one version: after a newer publication, new tiles still come from the
+    # version the page started with (kept by --keep), never mixed with the new one.
+    assert all("/_versions/tiled/v0001/" in u for u in requests if TILE.search(u))
+    newer = publish_bundle(bundle_dir, site_folder, "tiled", tiles=True, tile_size=256)
+    assert newer.version == "v0002"
+    requests.clear()
+    page.evaluate("window.rtiViewer.setView({scale: 1, x: 0, y: 300})")
+    fresh = [u for u in requests if TILE.search(u)]
+    assert fresh and all("/_versions/tiled/v0001/" in u for u in fresh)
     context.close()

@@ -1,0 +1,160 @@
+"""``rtiflow demo``: the whole path on a fresh machine — simulated dome and camera to a web page.
+
+Runs :func:`flows.capture_flow.capture_session` on Prefect's ephemeral local API (its database
+under ``./.rtiflow/prefect``): the pty dome simulator and the simulated camera shoot a session,
+then development, calibration from the spheres, encoding, evaluation and publication follow, and
+a one-screen summary says how it went (calibration error against the simulator's ground truth,
+PSNR, bundle size, time per step, the page and the command that serves it).
+
+``--no-prefect`` runs the same library steps without Prefect (the yardstick of its overhead).
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> register(parser.add_subparsers(dest="command"))
+>>> args = parser.parse_args(["demo", "--leds", "16", "--size", "320x240"])
+>>> args.leds, args.size, args.site
+(16, '320x240', 'rtiflow-demo/site')
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from flows.launch import (
+    add_prefect_options,
+    ask_on_terminal,
+    begin_prefect,
+    runner_choice,
+    say,
+    start_prefect,
+)
+
+DEFAULT_ROOT = Path("rtiflow-demo")
+
+
+def register(subparsers) -> None:
+    """Add the ``demo`` subcommand."""
+    parser = subparsers.add_parser(
+        "demo",
+        help="run the whole path on the simulated dome and camera, print a summary",
+        description="Capture a session on the simulated dome and camera, develop, calibrate, "
+        "encode, evaluate and publish it, with Prefect's embedded local API; print a summary.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--leds", type=int, default=48, help="LEDs of the simulated dome")
+    parser.add_argument("--size", default="1024x768", metavar="WxH", help="image size")
+    parser.add_argument("--site", default=str(DEFAULT_ROOT / "site"), metavar="SITE_DIR",
+                        help="site folder to publish into")
+    parser.add_argument("--captures", default=str(DEFAULT_ROOT / "captures"), metavar="DIR",
+                        help="folder of the session folders")
+    parser.add_argument("--session-id", help="session folder name (default: demo-<time>); an "
+                        "existing one is resumed")
+    parser.add_argument("--method", default="rbf", choices=("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"),
+                        help="encoder")
+    parser.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
+    parser.add_argument("--holdout", type=int, default=8,
+                        help="hold every k-th light out of the fit to measure unseen lights (0: none)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated scene and noise")
+    parser.add_argument("--faults", default="", metavar="KIND,...",
+                        help="simulated faults (drop-reply, garbage, reset, unplug, missed-shot, ...)")
+    parser.add_argument("--interactive", action="store_true",
+                        help="pause before the capture until the operator confirms the setup")
+    parser.add_argument("--no-prefect", action="store_true",
+                        help="run the library steps without Prefect (to measure its overhead)")
+    parser.add_argument("--json", metavar="PATH", help="also write the summary as JSON")
+    add_prefect_options(parser)
+    parser.set_defaults(func=run)
+
+
+def _inputs(args):
+    from flows.settings import CaptureSpec, PipelineSettings, parse_size
+
+    size = parse_size(args.size)
+    faults = [f.strip() for f in args.faults.split(",") if f.strip()]
+    if args.holdout is not None and args.holdout not in (0,) and args.holdout < 2:
+        raise ValueError(f"--holdout must be 0 or at least 2, got {args.holdout}")
+    try:
+        spec = CaptureSpec(leds=args.leds, size=size, seed=args.seed, faults=faults,
+                           object_name="simulated scene")
+        settings = PipelineSettings(method=args.method, planes=args.planes,
+                                    holdout=args.holdout or None)
+    except Exception as exc:  # pydantic's ValidationError: say which value is wrong, in one line
+        errors = getattr(exc, "errors", None)
+        if callable(errors):
+            first = errors()[0]
+            where = ".".join(str(p) for p in first.get("loc", ())) or "value"
+            raise ValueError(f"--{where.replace('_', '-')}: {first.get('msg')}") from None
+        raise
+    return spec, settings
+
+
+def run(args) -> int:
+    """Run the demo; return the exit code."""
+    started = time.perf_counter()
+    try:
+        spec, settings = _inputs(args)
+        choice = runner_choice(args)
+    except ValueError as exc:
+        say("demo", f"error: {exc}")
+        return 2
+    booting = None if args.no_prefect else begin_prefect(args)
+    from flows.bars import StepBars
+    from flows.settings import new_session_id
+
+    session_id = args.session_id or new_session_id("demo")
+    startup = None
+    api = "none (library steps only)"
+    if args.no_prefect:
+        from flows.plain import plain_capture_session
+
+        with StepBars() as bars:
+            begun = time.perf_counter()
+            summary = plain_capture_session(args.captures, args.site, spec, settings,
+                                            session_id=session_id, progress=bars)
+            run_s = time.perf_counter() - begun
+    else:
+        try:
+            summary, startup, api, run_s = _run_flow(args, spec, settings, choice, session_id, booting)
+        except RuntimeError as exc:  # no Prefect API: say so in one line
+            say("demo", f"error: {exc}")
+            return 2
+    total = time.perf_counter() - started
+    from flows.summary import format_summary
+
+    print(format_summary(summary, total_s=total, prefect_startup_s=startup, api=api))
+    if args.json:
+        document = {"mode": "library" if args.no_prefect else "prefect", "total_s": total,
+                    "run_s": run_s, "prefect_startup_s": startup, "api": api, "summary": summary}
+        Path(args.json).write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def _run_flow(args, spec, settings, choice, session_id, booting):
+    rt, startup = start_prefect(args, since=booting)
+    from flows import tasks
+    from flows.bars import StepBars
+    from flows.capture_flow import capture_session
+    from flows.dask import describe_runner, make_task_runner
+    from flows.operator import OperatorDesk
+    where = f"ephemeral local API in {rt.home}" if rt.ephemeral else f"Prefect server {rt.api_url}"
+    api = f"Prefect 3, {where}; tasks on {describe_runner(choice)}"
+    flow = capture_session.with_options(task_runner=make_task_runner(choice))
+    desk = OperatorDesk(f"capture-{session_id}", ask_on_terminal) if args.interactive else None
+    with StepBars() as bars:
+        old = tasks.set_progress_sink(bars)
+        begun = time.perf_counter()
+        try:
+            if desk is not None:
+                with desk:
+                    summary = flow(args.captures, args.site, spec, settings, session_id=session_id,
+                                   interactive=True)
+            else:
+                summary = flow(args.captures, args.site, spec, settings, session_id=session_id)
+        finally:
+            tasks.set_progress_sink(old)
+    return summary, startup, api, time.perf_counter() - begun
