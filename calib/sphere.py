@@ -37,6 +37,7 @@ from calib.geometry import CurveFit, ellipse_distance, fit_circle, fit_ellipse
 #: Pixels inside the steepest edge where the inner level is read (outer level: 1.5 px out).
 _INNER_LEVEL = 1.5
 _OUTER_LEVEL = 1.5
+_MAX_RAMP = 0.15
 
 
 @dataclass(frozen=True)
@@ -156,6 +157,11 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     frac = np.where(a != b, b / np.where(a != b, b - a, 1.0), 0.5)
     position = index + window[nearest] + np.clip(frac, 0.0, 1.0)
     position = np.where(crossing.any(axis=1), position, index)
+    # an edge whose inner side still slopes (a rim whose brightness changes toward the limb)
+    # has an ambiguous crossing: report it weak so that the fits leave it out
+    deeper = profiles[k, np.clip(index - 2 * near, 0, None)]
+    ramp = np.abs(low - deeper) / np.maximum(np.abs(high - low), 1e-9)
+    strength = np.where(ramp > _MAX_RAMP, 0.0, strength)
     r_edge = (samples[0] + position * (samples[1] - samples[0])) * local
     points = np.stack([center[0] + r_edge * np.sin(theta), center[1] + r_edge * np.cos(theta)], axis=1)
     return points, strength

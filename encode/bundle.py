@@ -2,8 +2,11 @@
 
 The writer follows relight's current layout (reference ``relight-format.md`` §1): the basis inline
 in ``info.json``, one ``materials`` entry with per-plane ``scale``/``bias`` (and ``range`` for the
-PCA types), keys in relight's order, and coefficient planes three per JPEG, stored as RGB 4:4:4
-JPEGs (Adobe transform 0, no chroma subsampling, no ICC profile, no EXIF). Writing is atomic: the
+PCA types), keys in relight's order, and coefficient planes three per JPEG, never chroma-subsampled
+and with no ICC profile and no EXIF. Planes whose three channels are independent coefficients
+(mrgb, mycc, lrgb) are stored as RGB JPEGs (Adobe transform 0); planes whose channels are the R, G
+and B of one term (colorspace ``rgb``: ptm, hsh) are stored as YCbCr 4:4:4, as relight does: the
+channels are strongly correlated there, and the colour transform makes them about half the size. Writing is atomic: the
 bundle is built in a temporary folder beside the target and renamed into place.
 
 The reader takes any relight bundle, including the reference tool's older ones (one shared
@@ -55,11 +58,11 @@ __all__ = [
 ]
 
 
-def _save_jpeg(path: Path, rgb: np.ndarray, quality: int) -> None:
+def _save_jpeg(path: Path, rgb: np.ndarray, quality: int, *, keep_rgb: bool) -> None:
     # keep_rgb: store R, G, B as they are (Adobe transform 0) instead of converting to YCbCr;
     # subsampling=0: 4:4:4. No icc_profile and no exif are passed, so none are written.
     Image.fromarray(np.ascontiguousarray(rgb)).save(
-        path, format="JPEG", quality=int(quality), subsampling=0, optimize=True, keep_rgb=True
+        path, format="JPEG", quality=int(quality), subsampling=0, optimize=True, keep_rgb=keep_rgb
     )
 
 
@@ -118,7 +121,12 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
         raise BundleError(f"{target}: cannot create the bundle folder: {exc}") from exc
     try:
         for j in range(bundle.info.njpegs):
-            _save_jpeg(temp / f"plane_{j}.jpg", bundle.planes[..., 3 * j : 3 * j + 3], bundle.info.quality)
+            _save_jpeg(
+                temp / f"plane_{j}.jpg",
+                bundle.planes[..., 3 * j : 3 * j + 3],
+                bundle.info.quality,
+                keep_rgb=bundle.info.colorspace != "rgb",
+            )
         (temp / "info.json").write_text(text, encoding="utf-8")
         if target.exists():
             old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"

@@ -68,6 +68,8 @@ __all__ = ["PublishResult", "publish_bundle", "validate_object_id", "TILE_THRESH
 #: Images with a side longer than this are published as DeepZoom pyramids by default.
 TILE_THRESHOLD = 4096
 
+#: Names of the site's own files, which no object may take.
+RESERVED_NAMES = frozenset({"index.html", "site.css", "favicon.ico", "robots.txt"})
 _OBJECT_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 _VERSION = re.compile(r"^v(\d+)$")
 
@@ -113,6 +115,8 @@ def validate_object_id(object_id) -> str:
     >>> validate_object_id("coin_2024.a")
     'coin_2024.a'
     """
+    if isinstance(object_id, str) and object_id.lower() in RESERVED_NAMES:
+        raise ValueError(f"object_id {object_id!r} is reserved for the site's own files")
     if not isinstance(object_id, str) or not _OBJECT_ID.match(object_id):
         raise ValueError(
             "object_id must start with a letter or digit and hold only letters, digits, '.', '_' and '-' "

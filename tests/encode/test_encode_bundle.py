@@ -68,7 +68,10 @@ def test_round_trip_keeps_info_exactly_and_planes_within_jpeg_error(case, tmp_pa
         np.testing.assert_array_equal(b.basis, a.basis)
     assert b.sigma == a.sigma
     diff = np.abs(back.planes.astype(int) - case.bundle.planes)
-    assert diff[..., : a.nplanes].mean() < 1.0 and diff.max() <= 8
+    # rgb-term planes go through YCbCr; these test planes have independent random channels, the
+    # worst case for that transform (real R, G, B of one term are strongly correlated).
+    mean_bound = 1.5 if a.colorspace == "rgb" else 1.0
+    assert diff[..., : a.nplanes].mean() < mean_bound and diff.max() <= 8
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
@@ -119,6 +122,19 @@ def test_planes_are_rgb_444_jpegs_without_icc_or_exif(tmp_path):
         assert (0xC4 in markers), "Huffman tables present"
 
 
+def test_rgb_term_planes_are_ycbcr_444_jpegs(tmp_path):
+    """ptm/hsh planes hold R, G, B of one term: YCbCr 4:4:4 (smaller), still never subsampled."""
+    case = builders.build("hsh", "rgb", 27)
+    out = write_bundle(tmp_path / "b", case.bundle)
+    for j in range(9):
+        segments = jpeg_segments((out / f"plane_{j}.jpg").read_bytes())
+        markers = [m for m, _ in segments]
+        assert 0xEE not in markers, "no Adobe marker: JFIF YCbCr"
+        assert 0xE1 not in markers and 0xE2 not in markers, "no EXIF, no ICC profile"
+        sof = [p for m, p in segments if m in (0xC0, 0xC1, 0xC2)][0]
+        assert [sof[7 + 3 * c] for c in range(3)] == [0x11, 0x11, 0x11], "4:4:4"
+
+
 def test_quality_and_pixel_size_are_written(tmp_path):
     case = builders.build("ptm", "rgb", 18)
     case.bundle.info.quality = 80
@@ -152,11 +168,11 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_bundle(tmp_path, monkeypa
     before = {p.name: p.read_bytes() for p in target.iterdir()}
     calls = []
 
-    def failing_save(path, rgb, quality):  # the disk fills up on the second plane
+    def failing_save(path, rgb, quality, **options):  # the disk fills up on the second plane
         calls.append(path)
         if len(calls) == 2:
             raise OSError(28, "No space left on device")
-        real_save(path, rgb, quality)
+        real_save(path, rgb, quality, **options)
 
     real_save = bundle_module._save_jpeg
     monkeypatch.setattr(bundle_module, "_save_jpeg", failing_save)

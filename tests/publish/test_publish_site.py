@@ -58,6 +58,8 @@ def test_bad_input_changes_nothing(bundle_factory, tmp_path):
     good = bundle_factory("ptm", "rgb", 9)
     with pytest.raises(ValueError, match="object_id"):
         publish_bundle(good, site, "../evil")
+    with pytest.raises(ValueError, match="reserved"):
+        publish_bundle(good, site, "index.html")
     with pytest.raises(ValueError, match="keep"):
         publish_bundle(good, site, "x", keep=0)
     broken = tmp_path / "broken"

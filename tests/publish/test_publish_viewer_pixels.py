@@ -128,6 +128,24 @@ def test_planes_reach_the_shader_as_decoded_bytes(bundle_factory, site, page, go
     assert _compare(read_canvas(page, w, h), render(bundle, (0.2, 0.5, 0.8)))[0] <= 1.0
 
 
+def test_viewer_opens_a_plain_bundle_folder(bundle_factory, site, page, goto_viewer, read_canvas):
+    """Without publish: the viewer's files beside a bundle folder, ?bundle= naming it."""
+    from publish.assets import copy_viewer
+
+    folder, url = site
+    plain = folder / "plain"
+    plain.mkdir()
+    copy_viewer(plain)
+    source = bundle_factory("bilinear", "mycc", (10, 4, 4))
+    shutil.copytree(source, plain / "coin")
+    bundle = read_bundle(source)
+    goto_viewer(page, f"{url}plain/index.html", query="bundle=coin/&view=1:1&light=-0.3,0.6,0.7")
+    assert _compare(read_canvas(page, 160, 120), render(bundle, (-0.3, 0.6, 0.7)))[0] <= 1.0
+    page.goto(f"{url}plain/index.html?bundle=http://example.org/coin/")
+    message = page.evaluate("window.rtiViewer.ready.then(() => 'resolved', e => e.message)")
+    assert "only read from this site" in message
+
+
 def test_missing_plane_is_reported_by_url(bundle_factory, site, page):
     result, url = _publish(bundle_factory("ptm", "rgb", 18), site, "missing-plane")
     (result.version_dir / "plane_4.jpg").unlink()  # damage the published copy
