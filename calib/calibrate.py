@@ -337,7 +337,7 @@ def calibrate(
         sphere = guess
         if refine or guess.source == "auto":
             fitted = fit_silhouette(stack.max(axis=0), np.median(stack, axis=0), local.center, local.radius,
-                                    source="user-refined" if guess.source == "user" else guess.source,
+                                    frames=stack, source="user-refined" if guess.source == "user" else guess.source,
                                     search=0.15 if guess.source == "user" else 0.1)
             if fitted is not None:
                 moved = np.hypot(fitted.center[0] - local.center[0], fitted.center[1] - local.center[1])

@@ -37,7 +37,7 @@ from calib.geometry import CurveFit, ellipse_distance, fit_circle, fit_ellipse
 #: Pixels inside the steepest edge where the inner level is read (outer level: 1.5 px out).
 _INNER_LEVEL = 1.5
 _OUTER_LEVEL = 1.5
-_MAX_RAMP = 0.15
+_MAX_RAMP = 0.05
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,14 @@ class Sphere:
 
 
 def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1.15, smooth: float = 0.5):
-    """Sub-pixel silhouette points on radial profiles from ``center``.
+    """Sub-pixel silhouette points on radial profiles from ``center``; see :func:`edge_profiles`."""
+    theta, r_edge, strength, ramp = edge_profiles(image, center, radius, inner=inner, outer=outer, smooth=smooth)
+    points = np.stack([center[0] + r_edge * np.sin(theta), center[1] + r_edge * np.cos(theta)], axis=1)
+    return points, strength, ramp
+
+
+def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 1.15, smooth: float = 0.5):
+    """Sub-pixel silhouette distances on radial profiles from ``center``.
 
     Parameters
     ----------
@@ -117,10 +124,16 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
 
     Returns
     -------
-    points : ndarray of shape (K, 2)
-        ``(row, col)`` of the steepest edge on each profile (the polarity most profiles share).
+    theta : ndarray of shape (K,)
+        The profiles' angles (radians, from +col toward +row).
+    distance : ndarray of shape (K,)
+        Distance from ``center`` of the steepest edge on each profile (in the polarity most
+        profiles share), where the profile crosses halfway between its levels either side.
     strength : ndarray of shape (K,)
         The edge's gradient along the profile, in that polarity.
+    ramp : ndarray of shape (K,)
+        How much the profile still changes 1.5 to 3 pixels inside the edge, relative to the step
+        (large where the sphere's rim brightens or darkens toward the limb).
     """
     image = np.asarray(image, np.float32)
     base = radius if np.isscalar(radius) else float(np.mean([radius(t) for t in np.linspace(0, 6.28, 16)]))
@@ -128,7 +141,8 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     theta = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
     local = np.full(count, float(radius)) if np.isscalar(radius) else np.array([radius(t) for t in theta])
     step = 0.25
-    samples = np.arange(inner, outer, step / base)
+    inner, outer = min(inner, 1 - 4.0 / base), max(outer, 1 + 4.0 / base)  # room for the levels
+    samples = np.arange(max(inner, 0.05), outer, step / base)
     dist = local[:, None] * samples[None, :]
     rows = center[0] + dist * np.sin(theta)[:, None]
     cols = center[1] + dist * np.cos(theta)[:, None]
@@ -145,8 +159,10 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     index = np.clip(deriv.argmax(axis=1), reach, width - 1 - reach)
     k = np.arange(count)
     strength = deriv[k, index] / step
-    # the edge is where the profile crosses halfway between its levels 1.5 px either side
-    low, high = profiles[k, index - near], profiles[k, index + reach]
+    # the edge is where the profile crosses halfway between its levels: outside, 1.5 px out;
+    # inside, the extreme within 1.5 px (a thin dark or bright band along the limb is the inside)
+    inside = profiles[k[:, None], index[:, None] + np.arange(-near, 1)[None, :]] * polarity
+    low, high = inside.min(axis=1) * polarity, profiles[k, index + reach]
     mid = 0.5 * (low + high)
     window = np.arange(-near, reach)
     before = profiles[k[:, None], index[:, None] + window[None, :]] - mid[:, None]
@@ -157,21 +173,21 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     frac = np.where(a != b, b / np.where(a != b, b - a, 1.0), 0.5)
     position = index + window[nearest] + np.clip(frac, 0.0, 1.0)
     position = np.where(crossing.any(axis=1), position, index)
-    # an edge whose inner side still slopes (a rim whose brightness changes toward the limb)
-    # has an ambiguous crossing: report it weak so that the fits leave it out
+    # how much the inner side still slopes (a rim whose brightness changes toward the limb
+    # makes the crossing ambiguous), relative to the step
     deeper = profiles[k, np.clip(index - 2 * near, 0, None)]
     ramp = np.abs(low - deeper) / np.maximum(np.abs(high - low), 1e-9)
-    strength = np.where(ramp > _MAX_RAMP, 0.0, strength)
     r_edge = (samples[0] + position * (samples[1] - samples[0])) * local
-    points = np.stack([center[0] + r_edge * np.sin(theta), center[1] + r_edge * np.cos(theta)], axis=1)
-    return points, strength
+    return theta, r_edge, strength, ramp
 
 
-def _select_strong(points, strength):
+def _select_strong(points, strength, ramp):
+    """The points with a clear edge; of those, the ones with a flat inner side when most are."""
     if len(strength) == 0:
         return points[:0]
-    ok = strength > max(0.0, 0.3 * np.percentile(strength, 80))
-    return points[ok]
+    strong = strength > max(0.0, 0.3 * np.percentile(strength, 80))
+    flat = strong & (ramp <= _MAX_RAMP)
+    return points[flat] if flat.sum() >= 0.5 * strong.sum() else points[strong]
 
 
 def refine_sphere(image, center, radius, *, source: str = "auto", search: float = 0.15) -> Sphere:
@@ -198,16 +214,19 @@ def refine_sphere(image, center, radius, *, source: str = "auto", search: float 
     """
     if not radius > 2:
         raise ValueError(f"radius must be larger than 2 pixels, not {radius}")
-    points, strength = radial_edges(image, center, radius, inner=1 - search, outer=1 + search)
-    points = _select_strong(points, strength)
+    points = _select_strong(*radial_edges(image, center, radius, inner=1 - search, outer=1 + search))
     if len(points) < 8:
         raise SphereNotFoundError(f"no silhouette edge found around ({center[0]:.1f}, {center[1]:.1f}) r={radius:.1f}")
     circle = fit_circle(points)
     # second pass: a narrower band around the fitted circle
-    points, strength = radial_edges(image, circle.center, circle.radius, inner=0.94, outer=1.06)
-    points = _select_strong(points, strength)
+    points = _select_strong(*radial_edges(image, circle.center, circle.radius, inner=0.94, outer=1.06))
     if len(points) < 8:
         raise SphereNotFoundError(f"no silhouette edge found around ({center[0]:.1f}, {center[1]:.1f}) r={radius:.1f}")
+    return _fit_outline(points, image, source)
+
+
+def _fit_outline(points, image, source) -> Sphere:
+    """Circle and ellipse fits of silhouette points (the ellipse refitted along itself)."""
     circle = fit_circle(points)
     ellipse = None
     if len(points) >= 20:
@@ -217,15 +236,14 @@ def refine_sphere(image, center, radius, *, source: str = "auto", search: float 
             ellipse = None
         if ellipse is not None and not (0.8 * circle.radius < ellipse.axes[1] <= ellipse.axes[0] < 1.25 * circle.radius):
             ellipse = None
-    if ellipse is not None and ellipse.axes[1] < 0.995 * ellipse.axes[0]:
+    if image is not None and ellipse is not None and ellipse.axes[1] < 0.995 * ellipse.axes[0]:
         # refit the edges along the ellipse, whose centre is better than the circle's
         e = ellipse
 
         def along(t):
             return _ellipse_radius(e, t)
 
-        pts, strength = radial_edges(image, e.center, along, inner=0.95, outer=1.05)
-        pts = _select_strong(pts, strength)
+        pts = _select_strong(*radial_edges(image, e.center, along, inner=0.95, outer=1.05))
         if len(pts) >= 20:
             try:
                 ellipse = fit_ellipse(pts)
@@ -233,7 +251,53 @@ def refine_sphere(image, center, radius, *, source: str = "auto", search: float 
             except Exception:
                 pass
     inliers = points[circle.inliers] if len(circle.inliers) == len(points) else points
-    return Sphere(circle.center, circle.radius, ellipse, circle.rms, inliers, source)
+    center = ellipse.center if ellipse is not None and ellipse.axes[1] < 0.995 * ellipse.axes[0] else circle.center
+    return Sphere(center, circle.radius, ellipse, circle.rms, inliers, source)
+
+
+def refine_on_frames(frames, sphere: Sphere, *, band: float = 0.05) -> Sphere | None:
+    """Refit a silhouette from every frame's own edges: the median per direction of the clean ones.
+
+    The per-pixel maximum of a stack mixes frames, which shifts an anti-aliased edge where the
+    sphere's rim is lit in some frames and shadowed in others; each frame alone is consistent.
+    A frame's edge counts where it is clear (strong, and the sphere's side is flat near the limb).
+
+    Parameters
+    ----------
+    frames : ndarray of shape (N, H, W)
+    sphere : Sphere
+        The silhouette to refine (e.g. from :func:`refine_sphere` on the maximum image).
+    band : float
+        Relative half-width of the band searched around the outline.
+
+    Returns
+    -------
+    Sphere or None
+        None when too few directions have a clean edge in any frame.
+    """
+    e = sphere.ellipse if sphere.elliptical else None
+    center = e.center if e is not None else sphere.center
+
+    def along(t):
+        return _ellipse_radius(e, t) if e is not None else sphere.radius
+
+    distances, clean = [], []
+    for frame in frames:
+        theta, r_edge, strength, ramp = edge_profiles(np.asarray(frame, np.float32), center,
+                                                      along if e is not None else sphere.radius,
+                                                      inner=1 - band, outer=1 + band)
+        good = (strength > max(1e-6, 0.3 * np.percentile(strength, 80))) & (ramp <= _MAX_RAMP)
+        distances.append(r_edge)
+        clean.append(good)
+    distances, clean = np.array(distances), np.array(clean)
+    counts = clean.sum(axis=0)
+    usable = counts >= max(1, int(0.1 * len(frames)))
+    if usable.sum() < 0.4 * len(theta):
+        return None
+    median = np.array([np.median(distances[clean[:, k], k]) for k in np.nonzero(usable)[0]])
+    angles = theta[usable]
+    points = np.stack([center[0] + median * np.sin(angles), center[1] + median * np.cos(angles)], axis=1)
+    return _fit_outline(points, None, sphere.source)
 
 
 def _ellipse_radius(ellipse: CurveFit, t: float) -> float:
@@ -246,13 +310,16 @@ def _ellipse_radius(ellipse: CurveFit, t: float) -> float:
 
 
 def _spots(frame, median, size):
-    """Centroids and peaks of the small bright spots of one frame."""
-    tophat = frame - _cv.grey_opening(frame, size)
-    score = np.minimum(tophat, frame - median)
+    """Centroids and peaks of the small bright spots of one frame: far brighter than both the
+    frame's smooth background and the stack's median there (a highlight, not shading)."""
+    background = np.maximum(_cv.grey_opening(frame, size), median)
+    score = frame - background
     peak = float(score.max())
     if peak < 0.02:
         return np.zeros((0, 2)), np.zeros(0)
-    labels, areas, centroids = _cv.connected_components(score > 0.5 * peak)
+    labels, areas, centroids = _cv.connected_components((score > 0.5 * peak) & (frame > 3.0 * background + 0.01))
+    if len(areas) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
     peaks = ndimage.maximum(score, labels, np.arange(1, len(areas) + 1))
     order = np.argsort(peaks)[::-1][:8]
     return centroids[order], np.asarray(peaks)[order]
@@ -320,19 +387,26 @@ def _log_image(image):
     return np.log(np.clip(image, 0, None) + floor).astype(np.float32)
 
 
-def fit_silhouette(maximum, median, center, radius, *, source: str = "auto", search: float = 0.1) -> Sphere | None:
-    """Refine a sphere guess on the stack's per-pixel maximum, else on log images of the
-    median and the maximum (for faint silhouettes in dark images); None when none fits well.
+def fit_silhouette(maximum, median, center, radius, *, frames=None, source: str = "auto",
+                   search: float = 0.1) -> Sphere | None:
+    """Fit a sphere's silhouette near a guess; None when no fit is trustworthy.
 
-    See :func:`refine_sphere` and :func:`good_fit`.
+    The guess is refined on the stack's per-pixel maximum (else on log images of the median and
+    the maximum, for faint silhouettes in dark images), then, when ``frames`` are given, on every
+    frame's own edges (:func:`refine_on_frames`). See :func:`good_fit`.
     """
     for image in (maximum, _log_image(median), _log_image(maximum)):
         try:
             sphere = refine_sphere(image, tuple(center), radius, source=source, search=search)
         except SphereNotFoundError:
             continue
-        if good_fit(sphere, radius):
-            return sphere
+        if not good_fit(sphere, radius):
+            continue
+        if frames is not None and image is maximum:
+            better = refine_on_frames(frames, sphere)
+            if better is not None and good_fit(better, radius):
+                return better
+        return sphere
     return None
 
 

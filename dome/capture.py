@@ -67,7 +67,7 @@ class SimulationConfig:
 
     def capture_settings(self, **overrides) -> CaptureSettings:
         """Return sequencer settings matched to these timings."""
-        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.3, watchdog_ms=2000,
+        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.6, watchdog_ms=2000,
                     keepalive_s=0.4, reconnect_timeout_s=5.0, max_shots=6)
         return CaptureSettings(**{**base, **overrides})
 
@@ -184,9 +184,8 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
     simulator = Simulator(leds=leds, faults=[f for f in faults if f in DOME_FAULTS], seed=seed,
                           rates=rates, on_shutter=camera.trigger, boot_s=config.boot_s,
                           slow_s=config.slow_s, unplug_s=config.unplug_s)
-    if simulator.dead_leds or not (folder / "simulator.json").exists():
+    if not (folder / "simulator.json").exists():  # a resumed run has the same dome and scene
         camera.write_ground_truth(folder, dead_leds=list(simulator.dead_leds))
-    # the dead LED is drawn from the dome seed, so it is the same LED on every run
     with camera, simulator as path:
         with Dome.open(path, timeout=config.reply_timeout_s, ready_timeout=5.0) as dome:
             sequencer = CaptureSequencer(dome, HotFolder(hot_dir, settle_s=config.settle_s),

@@ -97,6 +97,10 @@ class HotFolder:
             ready.append((key[1], path.name, path))
         return [p for _, _, p in sorted(ready)]
 
+    def pending(self) -> int:
+        """Return how many new files are there but still changing (not reported yet)."""
+        return len(self._candidates)
+
     def wait(self, *, timeout: float, tick: Callable[[], None] | None = None,
              tick_every: float = 1.0) -> list[Path]:
         """Wait up to ``timeout`` s for new complete files; call ``tick()`` every ``tick_every`` s.

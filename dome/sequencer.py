@@ -26,7 +26,6 @@ See :func:`dome.capture.simulate_capture` for a whole session on the simulated d
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
 import time
@@ -38,130 +37,13 @@ from dome.errors import CaptureError, DomeConnectionError, DomeDisconnectedError
 from dome.frames import FrameError, FrameInfo, inspect_frame
 from dome.hotfolder import HotFolder
 from dome.session import (RAW_DIR, Journal, frame_name, load_session, session_progress,
-                          update_session)
+                          store_frame, update_session)
+from dome.settings import CaptureResult, CaptureSettings
 
-__all__ = ["CaptureResult", "CaptureSequencer", "CaptureSettings"]
+__all__ = ["CaptureResult", "CaptureSequencer", "CaptureSettings"]  # the last two from dome.settings
 
 log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]
-
-
-@dataclasses.dataclass(frozen=True)
-class CaptureSettings:
-    """How the sequencer shoots.
-
-    Attributes
-    ----------
-    level : int
-        LED level 1..255.
-    pulse_ms : int
-        Shutter pulse length.
-    frame_timeout_s : float
-        Wait for the camera's file after each shot before shooting the same LED again.
-    drain_s : float
-        The latest a camera file may come after its shot. After a reshoot, the sequencer waits
-        until the LED's last shot is this old (or every shot has its file) before moving on.
-    max_shots : int
-        Shots per LED before it is given up (left missing for ``--resume``).
-    min_signal : float
-        A lit frame's mean level above black (fraction of range) must exceed this, and exceed
-        the dark frame's level by this much.
-    watchdog_ms : int
-        Firmware watchdog period set at the start of the run.
-    keepalive_s : float
-        Ping the dome this often while waiting for the camera.
-    reconnect_timeout_s : float
-        How long to wait for a dome that went away.
-    max_recoveries : int
-        Link recoveries allowed per run before it stops.
-    expected_size : (int, int) or None
-        Required frame size ``(width, height)``; default: the first frame's.
-    """
-
-    level: int = 255
-    pulse_ms: int = 100
-    frame_timeout_s: float = 5.0
-    drain_s: float = 3.0
-    max_shots: int = 5
-    min_signal: float = 0.02
-    watchdog_ms: int = 3000
-    keepalive_s: float = 1.0
-    reconnect_timeout_s: float = 30.0
-    max_recoveries: int = 50
-    expected_size: tuple[int, int] | None = None
-
-    def __post_init__(self):
-        if not 1 <= self.level <= 255:
-            raise ValueError(f"level must be in 1..255, got {self.level}")
-        if not 1 <= self.pulse_ms <= 10_000:
-            raise ValueError(f"pulse_ms must be in 1..10000, got {self.pulse_ms}")
-        for name in ("frame_timeout_s", "keepalive_s", "reconnect_timeout_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.drain_s < 0 or not 0 <= self.min_signal < 1:
-            raise ValueError(f"drain_s must be >= 0 and min_signal in [0, 1), got "
-                             f"{self.drain_s}, {self.min_signal}")
-        if self.max_shots < 1 or self.max_recoveries < 0:
-            raise ValueError("max_shots must be >= 1 and max_recoveries >= 0")
-
-    def to_json(self) -> dict:
-        """Return the settings as a JSON-able dict."""
-        data = dataclasses.asdict(self)
-        data["expected_size"] = list(self.expected_size) if self.expected_size else None
-        return data
-
-    @classmethod
-    def from_json(cls, data: dict) -> CaptureSettings:
-        """Return settings from :meth:`to_json` output (unknown keys ignored)."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        kwargs = {k: v for k, v in data.items() if k in names}
-        if kwargs.get("expected_size"):
-            kwargs["expected_size"] = tuple(kwargs["expected_size"])
-        return cls(**kwargs)
-
-
-@dataclasses.dataclass
-class CaptureResult:
-    """The outcome of one :meth:`CaptureSequencer.run`.
-
-    Attributes
-    ----------
-    session_dir : Path
-    state : {"complete", "incomplete"}
-    captured : list of int
-        LEDs shot in this run.
-    frames : dict of int to str
-        Every LED with a kept frame → its path relative to the session.
-    dead : list of int
-        LEDs that gave no light.
-    missing : list of int
-        LEDs still without a frame (resume to retry).
-    dark_frame : str or None
-    counts : dict of str to int
-        shots, reshoots, duplicates, rejected, extras, recoveries, dark_strikes.
-    """
-
-    session_dir: Path
-    state: str
-    captured: list[int]
-    frames: dict[int, str]
-    dead: list[int]
-    missing: list[int]
-    dark_frame: str | None
-    counts: dict[str, int]
-
-    def summary(self) -> str:
-        """Return a one-paragraph human summary."""
-        text = (f"session {self.session_dir}: {self.state}; {len(self.frames)} frames "
-                f"({len(self.captured)} this run)")
-        if self.dark_frame:
-            text += ", dark frame"
-        if self.dead:
-            text += f"; DEAD LEDs (no light, not kept): {', '.join(map(str, self.dead))}"
-        if self.missing:
-            text += f"; missing LEDs: {', '.join(map(str, self.missing))} (use --resume)"
-        busy = {k: v for k, v in self.counts.items() if v}
-        return text + (f"; {', '.join(f'{k}={v}' for k, v in busy.items())}" if busy else "")
 
 
 class _Dark(Exception):
@@ -318,7 +200,7 @@ class CaptureSequencer:
     # -- one LED ---------------------------------------------------------------------------------
     def _shoot_led(self, led: int) -> str:
         s = self.settings
-        fired = received = strikes = 0
+        fired = maybe_fired = received = strikes = 0  # maybe: a SHUTTER whose reply never came
         light_on = False
         evidence: list[tuple[FrameInfo, bytes]] = []
         outcome = "failed"
@@ -327,6 +209,7 @@ class CaptureSequencer:
                 if not light_on:
                     self.dome.led_on(led, level=s.level)
                     light_on = True
+                maybe_fired += 1
                 self._fire(led, fired)
                 fired += 1
                 found = self._await_frame(s.frame_timeout_s)
@@ -364,8 +247,8 @@ class CaptureSequencer:
             self._journal.append("led-failed", led=led, shots=fired)
         self.counts["reshoots"] += max(0, fired - 1)
         self._guard(lambda: self.dome.led_off(led))
-        if fired > received:
-            self._drain(fired - received, led)
+        if maybe_fired > received:
+            self._drain(maybe_fired - received, led)
         return outcome
 
     def _fire(self, led: int | None, previous: int) -> None:
@@ -381,7 +264,12 @@ class CaptureSequencer:
         size...) came instead of a good one: the LED is then shot again at once.
         """
         deadline = time.monotonic() + timeout
-        while (left := deadline - time.monotonic()) > 0:
+        extensions = 0
+        while (left := deadline - time.monotonic()) > 0 or (self.hot.pending() and extensions < 20):
+            if left <= 0:  # a file is being written right now: let it finish, do not reshoot
+                extensions += 1
+                deadline = time.monotonic() + max(self.hot.settle_s, 0.05)
+                left = deadline - time.monotonic()
             rejected = False
             for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                       tick_every=self._tick_every()):
@@ -446,25 +334,7 @@ class CaptureSequencer:
 
     # -- keeping frames --------------------------------------------------------------------------
     def _store(self, name: str, data: bytes) -> Path:
-        raw = self.session_dir / RAW_DIR
-        final = raw / name
-        tmp = raw / f".{name}.tmp"
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        try:
-            os.link(tmp, final)  # never replaces an existing frame
-        except FileExistsError:
-            raise CaptureError(f"{final} already exists: a captured frame is never overwritten") from None
-        finally:
-            tmp.unlink()
-        fd = os.open(raw, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        return final
+        return store_frame(self.session_dir, name, data)
 
     def _record(self, led: int, info: FrameInfo, path: Path, shots: int, **extra) -> dict:
         rel = path.relative_to(self.session_dir).as_posix()
@@ -511,11 +381,12 @@ class CaptureSequencer:
 
     def _shoot_dark(self) -> str | None:
         s = self.settings
-        fired = received = 0
+        fired = maybe_fired = received = 0
         kept = None
         while fired < s.max_shots and kept is None:
             try:
                 self.dome.all_off()
+                maybe_fired += 1
                 self._fire(None, fired)
                 fired += 1
                 deadline = time.monotonic() + s.frame_timeout_s
@@ -529,8 +400,8 @@ class CaptureSequencer:
                             break
             except DomeConnectionError as exc:
                 self._recover(exc)
-        if fired > received:
-            self._drain(fired - received, None)
+        if maybe_fired > received:
+            self._drain(maybe_fired - received, None)
         if kept is None:
             self._journal.append("dark-failed", shots=fired)
             return None

@@ -31,11 +31,12 @@ import re
 import time
 from pathlib import Path
 
-from dome.errors import SessionError
+from dome.errors import CaptureError, SessionError
 from dome.frames import FRAME_SUFFIXES, sha256_bytes
 
 __all__ = ["FORMAT", "Journal", "SessionProgress", "frame_name", "load_session", "new_session",
-           "read_journal", "session_progress", "update_session", "write_json_atomic"]
+           "read_journal", "session_progress", "store_frame", "update_session",
+           "write_json_atomic"]
 
 FORMAT = "rtiflow-session/1"
 SESSION_FILE, JOURNAL_FILE, RAW_DIR = "session.json", "journal.jsonl", "raw"
@@ -73,6 +74,33 @@ def write_json_atomic(path, data) -> None:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     _fsync_dir(path.parent)
+
+
+def store_frame(session_dir, name: str, data: bytes) -> Path:
+    """Write a frame as ``raw/<name>``, durably; never replace an existing file.
+
+    The bytes go to a hidden temporary file, are fsync'd and hard-linked to the final name
+    (``os.link`` fails if the name exists), so a crash leaves either nothing or the whole frame.
+
+    Raises
+    ------
+    CaptureError
+        ``raw/<name>`` already exists.
+    """
+    raw = Path(session_dir) / RAW_DIR
+    final, tmp = raw / name, raw / f".{name}.tmp"
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    try:
+        os.link(tmp, final)
+    except FileExistsError:
+        raise CaptureError(f"{final} already exists: a captured frame is never overwritten") from None
+    finally:
+        tmp.unlink()
+    _fsync_dir(raw)
+    return final
 
 
 def _now_iso() -> str:

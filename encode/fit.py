@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from encode.colour import rgb_to_ycc
@@ -79,9 +80,15 @@ class LinearProjector:
         return out
 
     def planar(self, band) -> np.ndarray:
-        """Project a band laid out (N, 3, npix): one column of 3N samples per pixel."""
-        x = np.asarray(band).reshape(-1, band.shape[-1]).astype(np.float32)
-        out = x.T @ self.matrix
+        """Project a band laid out (N, 3, npix): one column of 3N samples per pixel.
+
+        The bytes are transposed to pixel-major first (OpenCV's transpose is a fast blocked
+        copy), because BLAS multiplies a C-ordered (npix, 3N) matrix about three times faster
+        than the transposed view.
+        """
+        x = np.ascontiguousarray(band).reshape(-1, band.shape[-1])
+        rows = cv2.transpose(x) if x.dtype == np.uint8 else np.ascontiguousarray(x.T)
+        out = rows.astype(np.float32) @ self.matrix
         out += self.offset
         return out
 

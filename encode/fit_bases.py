@@ -51,7 +51,7 @@ __all__ = ["Fitted", "fit_method", "QUANTILE"]
 #: relight's range compression (``-Q``): the planes span the 0.25 % … 99.75 % quantiles.
 QUANTILE = 0.995
 #: Sample pixels used by the cross-validations.
-CV_PIXELS = 16384
+CV_PIXELS = 8192
 
 
 @dataclass

@@ -83,13 +83,16 @@ class PixelStack:
             raise ValueError(f"image must be uint8 of shape {expected}, got {image.dtype} {image.shape}")
         if not 0 <= index < self.count:
             raise ValueError(f"index must be in [0, {self.count}), got {index}")
+        channels = cv2.split(np.ascontiguousarray(image))  # three (H, W) planes
         for b, (r0, r1) in enumerate(self.bands):
-            planes = np.stack(cv2.split(np.ascontiguousarray(image[r0:r1])))
-            size = planes.size
-            view = memoryview(planes.reshape(-1))
-            written = 0
-            while written < size:
-                written += os.pwrite(self._fd, view[written:], self._offset(b) + index * size + written)
+            pieces = [memoryview(c[r0:r1].reshape(-1)) for c in channels]
+            size = 3 * pieces[0].nbytes
+            offset = self._offset(b) + index * size
+            written = os.pwritev(self._fd, pieces, offset)
+            if written < size:  # a short write: finish it piece by piece
+                rest = memoryview(b"".join(bytes(p) for p in pieces))
+                while written < size:
+                    written += os.pwrite(self._fd, rest[written:], offset + written)
 
     def read_band(self, band: int, out: np.ndarray | None = None) -> np.ndarray:
         """Return band ``band`` as uint8 of shape (N, 3, rows·width), pixels in row order.

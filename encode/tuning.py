@@ -179,7 +179,7 @@ def _subsample(samples, max_pixels: int):
 
 
 def choose_rbf_sigma(
-    reconstruction, samples, lights, *, factors=SIGMA_FACTORS, max_pixels: int = 16384
+    reconstruction, samples, lights, *, factors=SIGMA_FACTORS, max_pixels: int = 8192
 ) -> Tuning:
     """Cross-validate the RBF kernel width.
 
@@ -219,7 +219,7 @@ def choose_bilinear_prior(
     *,
     factors=PRIOR_FACTORS,
     regularisations=REGULARISATIONS,
-    max_pixels: int = 16384,
+    max_pixels: int = 8192,
 ) -> Tuning:
     """Cross-validate BILINEAR's prior sigma and Tikhonov weight on the resampling alone.
 

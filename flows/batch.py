@@ -25,10 +25,11 @@ from prefect import flow  # noqa: E402 - Prefect's settings must be prepared fir
 from flows import tasks  # noqa: E402
 from flows.artifacts import artifact_key  # noqa: E402
 from flows.capture_flow import lights_future  # noqa: E402
+from flows.dask import RunnerChoice, make_task_runner  # noqa: E402
 from flows.fingerprint import pending  # noqa: E402
 from flows.settings import PipelineSettings  # noqa: E402
 
-__all__ = ["BatchError", "chain_error", "process_pending", "submit_pipeline"]
+__all__ = ["BatchError", "chain_error", "process_pending", "scheduled_batch", "submit_pipeline"]
 
 
 class BatchError(RuntimeError):
@@ -130,3 +131,20 @@ def _artifact(report: dict, captures: str) -> None:
     if rows:
         create_table_artifact(table=rows, key=artifact_key("batch", Path(captures).name),
                               description=f"process_pending over {captures}")
+
+
+@flow(name="rtiflow-batch", validate_parameters=True)
+def scheduled_batch(
+    captures: str,
+    site: str,
+    settings: PipelineSettings = PipelineSettings(),  # noqa: B008 - pydantic model
+    dask_address: str | None = None,
+    dask_workers: int | None = None,
+) -> dict:
+    """The served deployment of ``rtiflow batch --serve``: one :func:`process_pending` pass.
+
+    A served run loads its flow by name in a fresh process, so the task runner is chosen here,
+    from the parameters, for the ``process_pending`` subflow.
+    """
+    choice = RunnerChoice(dask_address=dask_address, dask_workers=dask_workers)
+    return process_pending.with_options(task_runner=make_task_runner(choice))(captures, site, settings)

@@ -24,10 +24,12 @@ from flows.dask import RunnerChoice
 
 __all__ = [
     "add_prefect_options",
+    "add_settings_options",
     "ask_on_terminal",
     "begin_prefect",
     "runner_choice",
     "say",
+    "settings_from",
     "start_prefect",
 ]
 
@@ -45,6 +47,38 @@ def add_prefect_options(parser: argparse.ArgumentParser, *, dask: bool = True) -
                            help="run the parallel tasks on a local Dask cluster of N workers")
         where.add_argument("--dask-address", metavar="tcp://HOST:PORT",
                            help="run the parallel tasks on this Dask scheduler")
+
+
+def add_settings_options(parser: argparse.ArgumentParser) -> None:
+    """Add the processing options (:class:`flows.settings.PipelineSettings`) to ``parser``."""
+    group = parser.add_argument_group("processing")
+    group.add_argument("--lights", choices=("spheres", "profile"), default="spheres",
+                       help="light directions from the spheres in the frames, or from --profile")
+    group.add_argument("--profile", metavar="PROFILE.json", help="dome profile (with --lights profile)")
+    group.add_argument("--method", default="rbf", choices=("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"),
+                       help="encoder")
+    group.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
+    group.add_argument("--quality", type=int, default=90, help="JPEG quality of the planes")
+    group.add_argument("--holdout", type=int, default=0,
+                       help="hold every k-th light out of the fit, to measure unseen lights (0: none)")
+
+
+def settings_from(args: argparse.Namespace, **overrides):
+    """:class:`PipelineSettings` from the options; ValueError naming the option when wrong."""
+    from pydantic import ValidationError
+
+    from flows.settings import PipelineSettings
+
+    values = {"lights": args.lights, "profile": args.profile, "method": args.method,
+              "planes": args.planes, "quality": args.quality, "holdout": args.holdout or None}
+    values.update(overrides)
+    try:
+        return PipelineSettings(**values)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ())) or "settings"
+        option = f"--{where.replace('_', '-')}" if where != "settings" else "options"
+        raise ValueError(f"{option}: {first.get('msg')}") from None
 
 
 def runner_choice(args: argparse.Namespace) -> RunnerChoice:

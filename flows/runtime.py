@@ -31,7 +31,6 @@ Examples
 from __future__ import annotations
 
 import atexit
-import importlib.util
 import os
 import socket
 import subprocess
@@ -153,6 +152,9 @@ def configure(
         env.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
         env.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
         env.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "INFO" if verbose else "CRITICAL")
+        # Prefect's internal machinery logs to its own stderr handler (e.g. a concurrency slot
+        # that timed out, which rtiflow reports itself as "the dome is in use").
+        env.setdefault("PREFECT_INTERNAL_LOGGING_LEVEL", "ERROR" if verbose else "CRITICAL")
         env.setdefault("PREFECT_RESULTS_LOCAL_STORAGE_PATH", str(home_path / "storage"))
         env.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", str(STARTUP_TIMEOUT_S))
         _RUNTIME = PrefectRuntime(home=home_path, api_url=env.get("PREFECT_API_URL") or None,
@@ -173,18 +175,11 @@ def _free_port() -> int:
 
 
 def _start_local_server(log_path: Path) -> str:
-    """Start Prefect's API server (uvicorn) in the background; return its API URL."""
+    """Start Prefect's API server (:mod:`flows.localserver`) in the background; return its URL."""
     global _SERVER
-    spec = importlib.util.find_spec("prefect")
-    if spec is None or not spec.origin:  # pragma: no cover - prefect is a dependency
-        raise RuntimeError("Prefect is not installed: pip install -e .")
-    app_dir = Path(spec.origin).parent.parent
     port = _free_port()
-    command = [
-        sys.executable, "-m", "uvicorn", "--app-dir", str(app_dir),
-        "--factory", "prefect.server.api.server:create_app",
-        "--host", "127.0.0.1", "--port", str(port), "--log-level", "error", "--lifespan", "on",
-    ]  # fmt: skip
+    command = [sys.executable, "-m", "flows.localserver", "--parent", str(os.getpid()),
+               "--port", str(port)]
     env = {**os.environ, "PREFECT_UI_ENABLED": "0", "PREFECT__SERVER_EPHEMERAL": "1",
            "PREFECT__SERVER_FINAL": "1"}
     env.pop("PREFECT_API_URL", None)

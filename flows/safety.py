@@ -2,7 +2,10 @@
 
 - :func:`dome_lock` holds the one slot of Prefect's global concurrency limit ``dome`` while a
   flow run talks to the dome; a second run waits for it, up to ``timeout_s``, then fails with
-  :class:`DomeBusyError` naming the runs that hold the dome.
+  :class:`DomeBusyError` naming the runs that hold the dome. The holder's pid is written to
+  ``$PREFECT_HOME/dome-owner.json``: a local Prefect server keeps its leases in memory, so a
+  process killed while it held the dome would leave the slot taken for good; the next run on
+  the same machine sees that the owner is dead and frees the slot (:func:`release_stale_slot`).
 - :func:`retry_transient` is the ``retry_condition_fn`` of the hardware tasks: it allows a retry
   only for :class:`dome.errors.DomeConnectionError` (timeouts, a port that went away, a firmware
   reset) — never for bad data, a refused command or a broken session folder.
@@ -26,7 +29,12 @@ False
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
+import os
+import socket
+import time
+from pathlib import Path
 from collections.abc import Iterator
 from typing import Any
 
@@ -37,12 +45,16 @@ __all__ = [
     "DomeBusyError",
     "TRANSIENT_ERRORS",
     "dome_lock",
+    "release_stale_slot",
     "retry_transient",
     "switch_dome_off",
 ]
 
 #: Exceptions worth retrying: the same command may succeed a moment later.
 TRANSIENT_ERRORS: tuple[type[BaseException], ...] = (DomeConnectionError,)
+
+#: Flows that take the dome.
+DOME_FLOWS = ("capture-session",)
 
 #: Seconds a lease on the dome survives without renewal (a killed process frees the dome then).
 LEASE_S = 60.0
@@ -84,6 +96,7 @@ def dome_lock(*, timeout_s: float | None = None, name: str = DOME_LIMIT) -> Iter
     from prefect.concurrency.sync import concurrency
 
     ensure_dome_limit(name)
+    release_stale_slot(name)
     with contextlib.ExitStack() as stack:
         try:
             stack.enter_context(
@@ -92,20 +105,96 @@ def dome_lock(*, timeout_s: float | None = None, name: str = DOME_LIMIT) -> Iter
                 )
             )
         except TimeoutError:
-            holders = _running_dome_runs()
+            holders = _recorded_owner(name) or _running_dome_runs()
             who = f" (held by {', '.join(holders)})" if holders else ""
             raise DomeBusyError(
                 f"the dome is in use by another run{who}; waited {timeout_s:g} s — "
                 "try again when it has finished"
             ) from None
+        owner = _owner_file(name)
+        _write_owner(owner)
+        stack.callback(_remove_owner, owner)
         yield
 
 
+def _owner_file(name: str) -> Path:
+    from prefect.settings import PREFECT_HOME
+
+    return Path(PREFECT_HOME.value()) / f"{name}-owner.json"
+
+
+def _write_owner(path: Path) -> None:
+    from prefect.context import FlowRunContext
+
+    ctx = FlowRunContext.get()
+    record = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
+              "flow_run": ctx.flow_run.name if ctx and ctx.flow_run else None}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _remove_owner(path: Path) -> None:
+    try:
+        if json.loads(path.read_text(encoding="utf-8")).get("pid") == os.getpid():
+            path.unlink()
+    except (OSError, ValueError):
+        pass
+
+
+def _alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, TypeError, ValueError):
+        return True
+    return True
+
+
+def release_stale_slot(name: str = DOME_LIMIT) -> bool:
+    """Free the dome's slot if its recorded owner is a dead process of this machine.
+
+    Returns True when a slot was freed. A slot held from another machine, or by a live
+    process, is left alone.
+    """
+    path = _owner_file(name)
+    try:
+        owner = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    if owner.get("host") != socket.gethostname() or _alive(owner.get("pid")):
+        return False
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.actions import GlobalConcurrencyLimitUpdate
+
+    with get_client(sync_client=True) as client:
+        limit = client.read_global_concurrency_limit_by_name(name)
+        if limit.active_slots:
+            client.update_global_concurrency_limit(name, GlobalConcurrencyLimitUpdate(active_slots=0))
+    path.unlink(missing_ok=True)
+    _log.warning("freed the %s slot of process %s (%s), which died holding it",
+                 name, owner.get("pid"), owner.get("flow_run") or "unknown run")
+    return True
+
+
+def _recorded_owner(name: str) -> list[str]:
+    """The holder named in the owner file, as ``["flow run 'x' (pid N)"]`` (or [])."""
+    try:
+        owner = json.loads(_owner_file(name).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    run = f"flow run {owner['flow_run']!r}" if owner.get("flow_run") else "a run"
+    return [f"{run} (pid {owner.get('pid')} on {owner.get('host')})"]
+
+
 def _running_dome_runs() -> list[str]:
-    """Names of the other running flow runs (best effort, for the busy message)."""
+    """Names of the other capture runs now running or paused (best effort, for the message)."""
     try:
         from prefect.client.orchestration import get_client
         from prefect.client.schemas.filters import (
+            FlowFilter,
+            FlowFilterName,
             FlowRunFilter,
             FlowRunFilterState,
             FlowRunFilterStateType,
@@ -115,11 +204,13 @@ def _running_dome_runs() -> list[str]:
 
         ctx = FlowRunContext.get()
         own = ctx.flow_run.id if ctx and ctx.flow_run else None
-        running = FlowRunFilter(
-            state=FlowRunFilterState(type=FlowRunFilterStateType(any_=[StateType.RUNNING]))
-        )
+        types = FlowRunFilterStateType(any_=[StateType.RUNNING, StateType.PAUSED])
         with get_client(sync_client=True) as client:
-            runs = client.read_flow_runs(flow_run_filter=running, limit=10)
+            runs = client.read_flow_runs(
+                flow_filter=FlowFilter(name=FlowFilterName(any_=list(DOME_FLOWS))),
+                flow_run_filter=FlowRunFilter(state=FlowRunFilterState(type=types)),
+                limit=10,
+            )
         return [f"flow run {run.name!r}" for run in runs if run.id != own]
     except Exception:  # noqa: BLE001 - the message is a courtesy
         return []

@@ -7,7 +7,7 @@ network access beyond its own folder (its Content-Security-Policy allows only ``
 Examples
 --------
 >>> sorted(p.name for p in viewer_files())[:3]
-['index.html', 'rti-layout.js', 'rti-renderer.js']
+['index.html', 'rti-input.js', 'rti-layout.js']
 """
 
 from __future__ import annotations

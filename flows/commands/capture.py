@@ -32,6 +32,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from calib.errors import CalibrationError
 from calib.profile import read_profile
 from dome.capture import ALL_FAULTS, capture, resume_session, simulate_capture, start_session
 from dome.driver import Dome
@@ -73,9 +74,12 @@ def parse_faults(text: str | None) -> list[str]:
 def read_profile_leds(path: Path) -> tuple[list[int], dict]:
     """Return the LED indices of a dome profile (docs/dome-profile.md) and a reference to it.
 
-    Raises ``calib.errors.CalibrationError`` (one line, exit code 2) for a bad profile.
+    Raises :class:`ProfileError` (a DomeError: one line, exit code 2) for a bad profile.
     """
-    profile = read_profile(path)
+    try:
+        profile = read_profile(path)
+    except CalibrationError as exc:
+        raise ProfileError(str(exc)) from exc
     leds = [int(i) for i in profile.leds]
     return leds, {"path": str(Path(path).resolve()), "version": profile.version,
                   "source": profile.source}

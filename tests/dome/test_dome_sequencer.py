@@ -17,9 +17,10 @@ from dome.session import load_session, read_journal
 from dome.testing import check_simulated_session
 
 LEDS = 12
-CONFIG = SimulationConfig(camera_delay_s=(0.03, 0.08), late_s=0.7, boot_s=0.1, slow_s=0.4,
+CONFIG = SimulationConfig(camera_delay_s=(0.03, 0.08), late_s=0.6, boot_s=0.1, slow_s=0.4,
                           unplug_s=0.3, reply_timeout_s=0.15, settle_s=0.05)
-SETTINGS = CONFIG.capture_settings(frame_timeout_s=0.5, drain_s=0.95, expected_size=(160, 120))
+# a late file comes at most ~0.7 s after its shot; drain_s leaves a margin above that
+SETTINGS = CONFIG.capture_settings(frame_timeout_s=0.5, drain_s=1.0, expected_size=(160, 120))
 #: Rates high enough that each fault alone shows up in a 12-LED session.
 RATES = {"drop-reply": 0.12, "garbage": 0.12, "slow-reply": 0.08, "reset": 0.05, "unplug": 0.04,
          "missed-shot": 0.15, "duplicate": 0.25, "late-file": 0.15, "truncated": 0.15}

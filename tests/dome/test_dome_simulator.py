@@ -80,11 +80,11 @@ def test_the_reset_command_reboots():
 
 
 def test_pulled_cable_and_back_on_the_same_path():
-    sim = Simulator(leds=4, unplug_s=0.4)
+    sim = Simulator(leds=4, unplug_s=0.8)
     with sim as path:
         with Dome.open(path, timeout=0.2) as dome:
             dome.led_on(1)
-            sim.unplug(0.4)
+            sim.unplug(0.8)
             time.sleep(0.1)
             with pytest.raises(DomeDisconnectedError):
                 dome.ping()

@@ -76,7 +76,7 @@ def test_second_run_fails_clearly_while_the_dome_is_held():
         assert held.wait(30)
         with pytest.raises(DomeBusyError, match="dome is in use by another run") as info:
             want_dome(1.0)
-        assert "hold-dome" in str(info.value) or "held by flow run" in str(info.value)
+        assert "held by flow run" in str(info.value) and "(pid" in str(info.value)
     finally:
         release.set()
         holder.join(30)

@@ -30,7 +30,7 @@ def test_publication_layout_and_manifest(bundle_factory, tmp_path):
     assert os.readlink(site / "coin") == "_versions/coin/v0001"
     names = {p.name for p in (site / "coin").iterdir()}
     assert {"info.json", "plane_0.jpg", "plane_3.jpg", "index.html", "viewer.js", "viewer.css", "rti-weights.js",
-            "rti-layout.js", "rti-renderer.js", "metadata.json", "thumbnail.jpg", "manifest.json"} <= names
+            "rti-layout.js", "rti-renderer.js", "rti-input.js", "rti-panel.js", "metadata.json", "thumbnail.jpg", "manifest.json"} <= names
     manifest = read_manifest(site / "coin")
     assert manifest["object"] == "coin" and manifest["version"] == "v0001" and manifest["layout"] == "image"
     assert set(manifest["files"]) == names - {"manifest.json"}

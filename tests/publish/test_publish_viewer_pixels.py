@@ -146,6 +146,17 @@ def test_viewer_opens_a_plain_bundle_folder(bundle_factory, site, page, goto_vie
     assert "only read from this site" in message
 
 
+def test_browser_decodes_planes_like_pillow(bundle_factory, site, page, goto_viewer, read_canvas):
+    """Plane JPEGs (YCbCr 4:4:4 for rgb types, RGB for the others) decode to the same bytes."""
+    for kind, space, planes in (("ptm", "rgb", 9), ("rbf", "mycc", (6, 3, 3))):
+        bundle_dir = bundle_factory(kind, space, planes)
+        _, url = _publish(bundle_dir, site, f"decode-{kind}-{space}")
+        for j in range(3):
+            goto_viewer(page, url + "index.html", query=f"view=1:1&mode=layer:{j}")
+            expected = np.asarray(Image.open(bundle_dir / f"plane_{j}.jpg").convert("RGB"))
+            np.testing.assert_array_equal(read_canvas(page, 160, 120), expected)
+
+
 def test_missing_plane_is_reported_by_url(bundle_factory, site, page):
     result, url = _publish(bundle_factory("ptm", "rgb", 18), site, "missing-plane")
     (result.version_dir / "plane_4.jpg").unlink()  # damage the published copy

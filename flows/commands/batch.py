@@ -1,0 +1,149 @@
+"""``rtiflow batch``: publish every finished capture that is new or changed, once or on a schedule.
+
+One pass of :func:`flows.batch.process_pending` over ``CAPTURES`` into ``SITE_DIR``; a second
+pass over the same folder does nothing. ``--serve --cron "0 2 * * *"`` keeps running and serves
+the pass as a Prefect deployment on that schedule. Schedules need a running Prefect server:
+
+    prefect server start                       # UI and API on http://127.0.0.1:4200
+    rtiflow batch CAPTURES SITE --serve --cron "0 2 * * *" --api-url http://127.0.0.1:4200/api
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog="rtiflow")
+>>> register(parser.add_subparsers(dest="command"))
+>>> args = parser.parse_args(["batch", "caps", "site", "--serve", "--cron", "0 2 * * *"])
+>>> args.serve, args.cron, args.method
+(True, '0 2 * * *', 'rbf')
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from flows.launch import (
+    add_prefect_options,
+    add_settings_options,
+    runner_choice,
+    say,
+    settings_from,
+    start_prefect,
+)
+
+DEPLOYMENT = "nightly"
+NO_SERVER = (
+    "--serve needs a running Prefect server, and only the ephemeral local API is available: "
+    "start one with `prefect server start`, then pass --api-url http://127.0.0.1:4200/api "
+    "(or export PREFECT_API_URL)"
+)
+
+
+def register(subparsers) -> None:
+    """Add the ``batch`` subcommand."""
+    parser = subparsers.add_parser(
+        "batch",
+        help="process every finished capture not yet published (or changed since)",
+        description="Develop, calibrate, encode, evaluate and publish each finished capture of "
+        "CAPTURES that is new or whose inputs or settings changed; once, or on a schedule.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("captures", metavar="CAPTURES", help="folder of session folders")
+    parser.add_argument("site", metavar="SITE_DIR", help="site folder to publish into")
+    add_settings_options(parser)
+    parser.add_argument("--serve", action="store_true",
+                        help="keep running and serve the pass on --cron (needs a Prefect server)")
+    parser.add_argument("--cron", default="0 2 * * *", help="schedule of --serve (cron syntax)")
+    parser.add_argument("--name", default=DEPLOYMENT, help="deployment name of --serve")
+    add_prefect_options(parser)
+    parser.set_defaults(func=run)
+
+
+def check_cron(text: str) -> str:
+    """Return ``text`` if it is a valid cron expression, else raise ValueError naming it."""
+    from pydantic import ValidationError
+
+    from prefect.client.schemas.schedules import CronSchedule
+
+    try:
+        CronSchedule(cron=text)
+    except ValidationError:
+        raise ValueError(f"--cron {text!r} is not a cron expression (minute hour day month weekday)") from None
+    return text
+
+
+def run(args) -> int:
+    """Run one pass, or serve it on a schedule; return the exit code."""
+    try:
+        settings = settings_from(args)
+        choice = runner_choice(args)
+        if not Path(args.captures).is_dir():
+            raise ValueError(f"captures folder {args.captures} does not exist")
+    except ValueError as exc:
+        say("batch", f"error: {exc}")
+        return 2
+    if args.serve and not (args.api_url or os.environ.get("PREFECT_API_URL")):
+        say("batch", f"error: {NO_SERVER}")
+        return 2
+    try:
+        start_prefect(args)
+        if args.serve:
+            check_cron(args.cron)
+    except (RuntimeError, ValueError) as exc:
+        say("batch", f"error: {exc}")
+        return 2
+    if args.serve:
+        return _serve(args, settings, choice)
+    return _one_pass(args, settings, choice)
+
+
+def _one_pass(args, settings, choice) -> int:
+    from flows import tasks
+    from flows.bars import StepBars
+    from flows.batch import BatchError, process_pending
+    from flows.dask import make_task_runner
+
+    flow = process_pending.with_options(task_runner=make_task_runner(choice))
+    with StepBars() as bars:
+        old = tasks.set_progress_sink(bars)
+        try:
+            report = flow(args.captures, args.site, settings)
+        except BatchError as exc:
+            say("batch", f"error: {exc}")
+            return 1
+        finally:
+            tasks.set_progress_sink(old)
+    for name, page in report["processed"].items():
+        print(f"published  {name}  {page}")
+    for name in report["up_to_date"]:
+        print(f"up to date {name}")
+    for name, reason in report["skipped"].items():
+        print(f"skipped    {name}  ({reason.removeprefix('skipped: ')})")
+    print(f"{len(report['processed'])} published, {len(report['up_to_date'])} up to date, "
+          f"{len(report['skipped'])} skipped in {report['seconds']:.1f} s")
+    return 0
+
+
+def _serve(args, settings, choice) -> int:
+    from prefect.deployments.runner import EntrypointType
+
+    from flows.batch import scheduled_batch
+
+    parameters = {"captures": str(Path(args.captures).resolve()), "site": str(Path(args.site).resolve()),
+                  "settings": settings.model_dump(), "dask_address": choice.dask_address,
+                  "dask_workers": choice.dask_workers}
+    print(f"serving deployment rtiflow-batch/{args.name} on cron {args.cron!r} against "
+          f"{runtime_url()} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+    scheduled_batch.serve(name=args.name, cron=args.cron, parameters=parameters,
+                          entrypoint_type=EntrypointType.MODULE_PATH, print_starting_message=False,
+                          pause_on_shutdown=False)
+    return 0
+
+
+def runtime_url() -> str:
+    """The Prefect API this process talks to."""
+    from flows import runtime
+
+    return runtime.configure().api_url or "?"

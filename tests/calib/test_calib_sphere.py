@@ -1,0 +1,81 @@
+"""Finding spheres automatically and fitting their silhouettes."""
+
+import numpy as np
+import pytest
+
+from calib.calibrate import as_grey
+from calib.errors import SphereNotFoundError
+from calib.sphere import Sphere, find_spheres, refine_sphere
+from dome.scene import Perspective, Scene, SphereSpec, hemisphere_directions, render, sphere_outline
+
+
+def _grey(frames):
+    return np.array([as_grey(f) for f in frames])
+
+
+@pytest.mark.parametrize("spheres", [1, 2])
+def test_find_spheres_in_the_default_scene(synthetic, spheres):
+    scene, _, frames = synthetic(spheres=spheres)
+    found = find_spheres(_grey(frames))
+    assert len(found) == spheres
+    for sphere, spec in zip(found, scene.spheres):  # both sorted left to right
+        assert sphere.center == pytest.approx(spec.center, abs=0.15)
+        assert sphere.radius == pytest.approx(spec.radius, abs=0.15)
+        assert sphere.rms < 0.3 and sphere.source == "auto"
+
+
+def test_elliptical_silhouette_under_a_wide_lens(synthetic):
+    scene, _, frames = synthetic(width=480, height=360, focal=28.0)
+    found = find_spheres(_grey(frames))
+    assert len(found) == 2
+    for sphere, spec in zip(found, scene.spheres):
+        truth = sphere_outline(scene, spec, Perspective(28.0, 36.0))
+        assert sphere.elliptical
+        assert sphere.ellipse.axes == pytest.approx(truth.axes, abs=0.3)
+        assert sphere.ellipse.center == pytest.approx(truth.center, abs=0.3)
+        assert np.cos(2 * (sphere.ellipse.angle - truth.angle)) > 0.99
+
+
+def test_refine_a_rough_guess_to_subpixel():
+    scene, _, frames = _one_sphere_stack()
+    maximum = _grey(frames).max(axis=0)
+    spec = scene.spheres[0]
+    fitted = refine_sphere(maximum, (spec.center[0] + 3, spec.center[1] - 2), spec.radius * 1.08)
+    assert fitted.center == pytest.approx(spec.center, abs=0.1)
+    assert fitted.radius == pytest.approx(spec.radius, abs=0.1)
+
+
+def _one_sphere_stack():
+    scene = Scene(200, 160, (SphereSpec((80.0, 100.0), 40.0, "chrome"),), relief=None)
+    lights = hemisphere_directions(8)
+    return scene, lights, [render(scene, light) for light in lights]
+
+
+def test_no_sphere_in_a_relief_only_scene(synthetic):
+    _, _, frames = synthetic(spheres=0)
+    with pytest.raises(SphereNotFoundError, match="no sphere found"):
+        find_spheres(_grey(frames))
+
+
+def test_dark_frames_are_named_in_the_error():
+    frames = np.full((6, 60, 80), 0.01, np.float32)
+    with pytest.raises(SphereNotFoundError, match="dark"):
+        find_spheres(frames)
+
+
+def test_sphere_cut_by_the_frame_is_not_reported_as_found():
+    scene = Scene(200, 150, (SphereSpec((75.0, 20.0), 40.0, "chrome"),))  # half outside, on the left
+    frames = [as_grey(render(scene, light)) for light in hemisphere_directions(10)]
+    try:
+        found = find_spheres(np.array(frames))
+    except SphereNotFoundError:
+        return
+    assert all(not s.inside_frame((150, 200)) for s in found)
+
+
+def test_sphere_helpers():
+    sphere = Sphere((50.0, 60.0), 20.0)
+    assert sphere.box((100, 100), margin=1.0) == (27, 37, 74, 84)
+    assert sphere.inside_frame((100, 100)) and not sphere.inside_frame((60, 100))
+    moved = sphere.shifted(-10, 5)
+    assert moved.center == (40.0, 65.0)
