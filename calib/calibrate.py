@@ -82,7 +82,8 @@ class Calibration:
         RMS distance of the rays from each position, same units.
     ray_angles_deg : ndarray of shape (N,) or None
     direction_sources : tuple of str
-        ``"position"``, ``"mean"`` or ``"rejected"`` per frame.
+        Per frame: ``"position"`` (toward the triangulated light), ``"dome"`` (toward where one
+        sphere's ray meets the dome), ``"mean"`` (mean over the spheres) or ``"rejected"``.
     rejected : dict
         Frame name -> reason, for the frames with no direction.
     pixel_size_mm : float or None
@@ -170,6 +171,17 @@ def patch_gains(patch_means, directions, *, min_cosine: float = 0.1) -> np.ndarr
     return raw / np.nanmedian(raw)
 
 
+def _ray_to_dome(origin, direction, radius):
+    """Where the ray ``origin + t direction`` (t > 0) leaves the sphere of ``radius`` at 0."""
+    b = float(origin @ direction)
+    c = float(origin @ origin) - radius * radius
+    disc = b * b - c
+    if disc < 0:
+        return None
+    t = -b + np.sqrt(disc)
+    return origin + t * direction if t > 0 else None
+
+
 def _user_sphere(spec) -> Sphere:
     if isinstance(spec, Sphere):
         return spec
@@ -225,6 +237,7 @@ def calibrate(
     max_radius: float = 0.92,
     detect_size: int = 1024,
     white_patch: tuple[int, int, int, int] | None = None,
+    dome_radius_mm: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Calibration:
     """Calibrate the light of every frame from the reflective spheres it shows.
@@ -253,6 +266,11 @@ def calibrate(
         Frames are reduced to about this size to find the spheres.
     white_patch : (row0, col0, row1, col1), optional
         A flat white matte area; its brightness per frame gives the lights' gains.
+    dome_radius_mm : float, optional
+        Distance of the lights from the image centre (needs ``pixel_size_mm``). A light that only
+        one sphere sees is then placed where that sphere's ray meets the dome, and its direction
+        taken from the centre. With two spheres or more the radius defaults to the median
+        distance of the triangulated lights.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame read.
 
@@ -399,6 +417,23 @@ def calibrate(
             if np.all(ahead > 0) and np.linalg.norm(p) > 0:
                 final_dirs[i] = p / np.linalg.norm(p)
                 sources[i] = "position"
+    dome_px = None
+    if dome_radius_mm is not None and pixel_size_mm is not None:
+        dome_px = dome_radius_mm / pixel_size_mm
+    elif sources.count("position") >= 3:
+        dome_px = float(np.median([np.linalg.norm(positions[i]) for i in range(count) if sources[i] == "position"]))
+    if dome_px is not None:
+        # a near light seen by one sphere only: follow its ray to the dome, then look from the centre
+        for i in range(count):
+            if sources[i] != "mean":
+                continue
+            use = np.nonzero(np.all(np.isfinite(directions[:, i]), axis=1))[0]
+            if len(use) != 1:
+                continue
+            hit = _ray_to_dome(points[use[0], i], directions[use[0], i], dome_px)
+            if hit is not None:
+                final_dirs[i] = hit / np.linalg.norm(hit)
+                sources[i] = "dome"
     rejected = {}
     for i in range(count):
         if sources[i] == "rejected":

@@ -10,33 +10,52 @@ The pieces, from the wire up:
 * :mod:`dome.hotfolder`, :mod:`dome.frames` — new-file detection and frame verification.
 * :mod:`dome.session`, :mod:`dome.sequencer`, :mod:`dome.capture` — sessions, journal, resume.
 * :mod:`dome.develop` — linear, stack-consistent RAW development.
+
+The names below are imported on first use, so ``import dome.errors`` stays light.
+
+Examples
+--------
+>>> import dome
+>>> dome.Dome.__name__, issubclass(dome.DomeTimeoutError, dome.DomeError)
+('Dome', True)
 """
 
-from dome.camera import SimulatedCamera, simulated_leds, simulated_scene
-from dome.capture import (ALL_FAULTS, SimulationConfig, capture, resume_session, simulate_capture,
-                          start_session)
-from dome.develop import DevelopResult, develop_frame, develop_session
-from dome.driver import Dome
-from dome.errors import (CaptureError, DevelopError, DomeCommandError, DomeConnectionError,
-                         DomeDisconnectedError, DomeError, DomeHandshakeError, DomePortError,
-                         DomeProtocolError, DomeResetError, DomeTimeoutError, SessionError)
-from dome.frames import FrameError, FrameInfo, inspect_frame
-from dome.hotfolder import HotFolder
-from dome.protocol import Codec, DomeInfo, DomeStatus, RtiDomeCodec, get_codec, register_codec
-from dome.sequencer import CaptureResult, CaptureSequencer, CaptureSettings
-from dome.session import (Journal, load_session, new_session, read_journal, session_progress,
-                          update_session)
-from dome.simulator import Simulator
-from dome.transport import SerialTransport, Transport
+import importlib
 
-__all__ = [
-    "ALL_FAULTS", "CaptureError", "CaptureResult", "CaptureSequencer", "CaptureSettings", "Codec",
-    "DevelopError", "DevelopResult", "Dome", "DomeCommandError", "DomeConnectionError",
-    "DomeDisconnectedError", "DomeError", "DomeHandshakeError", "DomeInfo", "DomePortError",
-    "DomeProtocolError", "DomeResetError", "DomeStatus", "DomeTimeoutError", "FrameError",
-    "FrameInfo", "HotFolder", "Journal", "RtiDomeCodec", "SerialTransport", "SessionError",
-    "SimulatedCamera", "SimulationConfig", "Simulator", "Transport", "capture", "develop_frame",
-    "develop_session", "get_codec", "inspect_frame", "load_session", "new_session", "read_journal",
-    "register_codec", "resume_session", "session_progress", "simulate_capture",
-    "simulated_leds", "simulated_scene", "start_session", "update_session",
-]
+from dome.errors import DomeError
+
+_HOMES = {
+    "dome.camera": ("SimulatedCamera", "simulated_leds", "simulated_scene"),
+    "dome.capture": ("ALL_FAULTS", "SimulationConfig", "capture", "resume_session",
+                     "simulate_capture", "start_session"),
+    "dome.develop": ("DevelopResult", "develop_frame", "develop_session"),
+    "dome.driver": ("Dome",),
+    "dome.errors": ("CaptureError", "DevelopError", "DomeCommandError", "DomeConnectionError",
+                    "DomeDisconnectedError", "DomeHandshakeError", "DomePortError",
+                    "DomeProtocolError", "DomeResetError", "DomeTimeoutError", "SessionError"),
+    "dome.frames": ("FrameError", "FrameInfo", "inspect_frame"),
+    "dome.hotfolder": ("HotFolder",),
+    "dome.protocol": ("Codec", "DomeInfo", "DomeStatus", "RtiDomeCodec", "get_codec",
+                      "register_codec"),
+    "dome.sequencer": ("CaptureSequencer",),
+    "dome.settings": ("CaptureResult", "CaptureSettings"),
+    "dome.session": ("Journal", "load_session", "new_session", "read_journal", "session_progress",
+                     "update_session"),
+    "dome.simulator": ("Simulator",),
+    "dome.transport": ("SerialTransport", "Transport"),
+}
+_WHERE = {name: module for module, names in _HOMES.items() for name in names}
+
+__all__ = sorted(["DomeError", *_WHERE])
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dome' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__

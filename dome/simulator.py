@@ -61,6 +61,18 @@ DEFAULT_LIMITS = {"reset": 3, "unplug": 2}
 RUNNING: set[str] = set()
 
 
+def _remove_stale_links() -> None:
+    """Remove device folders left by simulators whose process died (kill -9)."""
+    for folder in Path(tempfile.gettempdir()).glob("rtiflow-dome-*"):
+        try:
+            pid = int((folder / "owner.pid").read_text())
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except (OSError, ValueError):  # no owner file, or not ours to judge
+            continue
+
+
 class Simulator:
     """A simulated dome on a pty, as a context manager returning the device path.
 
@@ -132,7 +144,9 @@ class Simulator:
         """Open the pty, boot the firmware in a thread and return the device path."""
         if self._thread is not None:
             raise RuntimeError("simulator already started")
+        _remove_stale_links()
         self._dir = Path(tempfile.mkdtemp(prefix="rtiflow-dome-"))
+        (self._dir / "owner.pid").write_text(f"{os.getpid()}\n")
         RUNNING.add(str(self._dir))
         try:
             self._plug(time.monotonic())

@@ -47,7 +47,11 @@ __all__ = [
 METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
 DEFAULT_PLANES = {"ptm": 18, "lptm": 9, "hsh": 27, "rbf": 18, "bilinear": 18, "ycc": 18}
 _FIXED_PLANES = {"ptm": (9, 18), "lptm": (6, 9), "hsh": (12, 27)}
-#: Interpolation of ``ycc`` bundles (see benchmarks/results/encode_quality.md).
+#: Interpolation of ``ycc`` bundles, chosen by measurement: on RealRTI items 3/7/10 (every 6th
+#: light held out, 18 planes) the bilinear base beats the RBF base at held-out lights by 0.2 dB
+#: for the (6,6) layout and 0.35 dB for (10,4), at about the same size, and every viewer
+#: renders it the same way (OpenLIME ignores an RBF bundle's sigma). See
+#: benchmarks/results/encode_quality.md.
 YCC_BASE = "bilinear"
 #: Default sample budget: 32 MB of float32 samples (about 58,000 pixels for 48 lights; the
 #: RealRTI scores do not change between 16 and 64 MB).

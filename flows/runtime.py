@@ -145,7 +145,7 @@ def configure(
         if api_url:
             env["PREFECT_API_URL"] = api_url
         home_path = Path(home if home is not None else env.get("PREFECT_HOME", DEFAULT_HOME)).absolute()
-        home_path.mkdir(parents=True, exist_ok=True)
+        home_path.mkdir(parents=True, exist_ok=True)  # Prefect's server does not create it
         env["PREFECT_HOME"] = str(home_path)
         # The anonymous usage heartbeat of a local server races the flow runs for the SQLite
         # lock and prints a traceback when it loses; rtiflow's local API has no use for it.

@@ -10,11 +10,11 @@ Examples
 True
 >>> PipelineSettings(method="ycc").encode_options()["planes"] is None
 True
->>> PipelineSettings(lights="profile")
-Traceback (most recent call last):
-...
-pydantic_core._pydantic_core.ValidationError: 1 validation error for PipelineSettings
-  Value error, lights='profile' needs a profile path [type=value_error, input_value={'lights': 'profile'}, input_type=dict]
+>>> try:
+...     PipelineSettings(lights="profile")
+... except ValueError as exc:
+...     print(exc.errors()[0]["msg"])
+Value error, lights='profile' needs a profile path
 """
 
 from __future__ import annotations

@@ -8,14 +8,6 @@ import pytest
 from dome.scene import Orthographic, Perspective, default_scene, hemisphere_directions, render
 
 
-def angles_deg(a, b):
-    """Angle between rows of two (N, 3) arrays, degrees."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    cos = np.sum(a * b, axis=1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
-    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
-
-
 @functools.lru_cache(maxsize=16)
 def stack(width=480, height=360, spheres=2, count=12, kind="directional", focal=None, distance_scale=1.0, **scene_options):
     """(scene, lights, frames): lights are directions, or positions in mm for kind='point'."""

@@ -5,7 +5,7 @@ import pytest
 
 from calib.calibrate import as_grey
 from calib.errors import SphereNotFoundError
-from calib.sphere import Sphere, find_spheres, refine_sphere
+from calib.sphere import Sphere, find_spheres, fit_silhouette, good_fit, refine_sphere
 from dome.scene import Perspective, Scene, SphereSpec, hemisphere_directions, render, sphere_outline
 
 
@@ -38,11 +38,16 @@ def test_elliptical_silhouette_under_a_wide_lens(synthetic):
 
 def test_refine_a_rough_guess_to_subpixel():
     scene, _, frames = _one_sphere_stack()
-    maximum = _grey(frames).max(axis=0)
+    grey = _grey(frames)
     spec = scene.spheres[0]
-    fitted = refine_sphere(maximum, (spec.center[0] + 3, spec.center[1] - 2), spec.radius * 1.08)
-    assert fitted.center == pytest.approx(spec.center, abs=0.1)
-    assert fitted.radius == pytest.approx(spec.radius, abs=0.1)
+    guess = (spec.center[0] + 3, spec.center[1] - 2)
+    on_maximum = refine_sphere(grey.max(axis=0), guess, spec.radius * 1.08)
+    assert on_maximum.center == pytest.approx(spec.center, abs=0.3)
+    # each frame's own edges beat the maximum image, which mixes frames along the rim
+    fitted = fit_silhouette(grey.max(axis=0), np.median(grey, axis=0), guess, spec.radius * 1.08, frames=grey)
+    assert fitted.center == pytest.approx(spec.center, abs=0.03)
+    assert fitted.radius == pytest.approx(spec.radius, abs=0.03)
+    assert good_fit(fitted, spec.radius)
 
 
 def _one_sphere_stack():

@@ -103,12 +103,12 @@ def test_point_light_matches_directional_at_dome_radius_and_falls_off():
 
 @pytest.mark.parametrize("kind,light", [("directional", (0.4, 0.3, 0.866)), ("point", (80.0, -60.0, 150.0))])
 def test_perspective_and_near_light_highlight_truth(kind, light):
-    scene = default_scene(320, 240, light_size_deg=1.5)
+    scene = default_scene(480, 360, light_size_deg=3.0)
     camera = Perspective(24.0, 36.0)
     image = render(scene, light, kind=kind, camera=camera)
     for sphere, truth in zip(scene.spheres, highlight_truth(scene, light, kind=kind, camera=camera)):
         outline = sphere_outline(scene, sphere, camera)
-        found = _brightest(image, sphere, margin=0.9 * outline.axes[1] / sphere.radius, center=outline.center)
+        found = _brightest(image, sphere, margin=0.8 * outline.axes[1] / sphere.radius, center=outline.center)
         assert np.abs(found - truth.position).max() <= 1.0
         # reflection law at the reflection point: the normal bisects camera and light directions
         centre = sc.sphere_center_mm(scene, sphere)

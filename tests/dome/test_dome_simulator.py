@@ -133,3 +133,25 @@ def test_bad_simulator_arguments():
         Simulator(leds=4, dead_leds=[9])
     with pytest.raises(ValueError, match="kind"):
         Simulator().inject("dead-led")
+
+
+def test_folders_of_killed_simulators_are_cleared_by_the_next_one(tmp_path):
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = Path(tempfile.mkdtemp(prefix="rtiflow-dome-"))
+    (stale / "owner.pid").write_text(f"{dead.pid}\n")
+    alive = Path(tempfile.mkdtemp(prefix="rtiflow-dome-"))
+    (alive / "owner.pid").write_text(f"{os.getpid()}\n")
+    try:
+        with Simulator(leds=2):
+            assert not stale.exists() and alive.exists()
+    finally:
+        import shutil
+
+        shutil.rmtree(alive, ignore_errors=True)
+        shutil.rmtree(stale, ignore_errors=True)

@@ -1,0 +1,168 @@
+""".lp, .dome and dome-profile files: round trips, malformed files, versions never overwritten."""
+
+import json
+
+import numpy as np
+import pytest
+
+from calib.dome import DomeFile, parse_dome, read_dome, spherical_positions, write_dome
+from calib.errors import CalibrationError, CalibrationFileError
+from calib.lp import LpFormatError, format_lp, parse_lp, read_lp, write_lp
+from calib.profile import DomeProfile, add_profile_version, profile_versions, read_profile
+
+DIRECTIONS = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [-0.3, 0.4, np.sqrt(0.75)]])
+
+
+# ----------------------------------------------------------------------------- .lp
+
+
+def test_lp_round_trip_keeps_names_with_spaces(tmp_path):
+    names = ["led 001.png", "sub/led-002.png", "led-003.png"]
+    write_lp(tmp_path / "a.lp", names, DIRECTIONS * 3)
+    back = read_lp(tmp_path / "a.lp")
+    assert list(back.names) == names
+    assert back.directions == pytest.approx(DIRECTIONS)
+    assert not list(tmp_path.glob(".a.lp.*"))  # no temporary left behind
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("", "empty"),
+        ("two\na 0 0 1\n", "number of lights"),
+        ("0\n", "positive"),
+        ("2\na 0 0 1\n", "announces 2"),
+        ("1\na 0 0\n", "filename x y z"),
+        ("1\na 0 0 0\n", "no direction"),
+        ("2\na 0 0 1\na 0 1 1\n", "listed twice"),
+    ],
+)
+def test_lp_malformed_files_name_the_problem(text, message):
+    with pytest.raises(LpFormatError, match=message) as info:
+        parse_lp(text, source="bad.lp")
+    assert str(info.value).startswith("bad.lp")
+    assert isinstance(info.value, CalibrationFileError) and isinstance(info.value, CalibrationError)
+
+
+def test_lp_unreadable_file(tmp_path):
+    with pytest.raises(LpFormatError, match="cannot read"):
+        read_lp(tmp_path / "missing.lp")
+    with pytest.raises(ValueError, match="same length"):
+        format_lp(["a"], DIRECTIONS)
+
+
+# ----------------------------------------------------------------------------- .dome
+
+
+def test_dome_round_trip_with_every_array(tmp_path):
+    dome = DomeFile(
+        directions=DIRECTIONS,
+        positions_sphere=spherical_positions(DIRECTIONS, 500.0, 10.0),
+        positions_3d=DIRECTIONS * 240.0,
+        led_adjust=np.array([[1.0, 0.9, 1.1]] * 3),
+        label="lab", notes="n", image_width_mm=120.0, dome_diameter_mm=500.0, vertical_offset_mm=10.0,
+        light_configuration="lights3d",
+    )
+    write_dome(tmp_path / "a.dome", dome)
+    document = json.loads((tmp_path / "a.dome").read_text())
+    assert document["lightConfiguration"] == "lights3d" and document["directions"][1] == {"x": 0.6, "y": 0.0, "z": 0.8}
+    assert set(document["ledAdjust"][0]) == {"r", "g", "b"}
+    back = read_dome(tmp_path / "a.dome")
+    assert back.positions_sphere[0] == pytest.approx([0.0, 0.0, 260.0])
+    assert back.positions_3d == pytest.approx(dome.positions_3d) and back.led_adjust == pytest.approx(dome.led_adjust)
+    assert (back.image_width_mm, back.dome_diameter_mm, back.vertical_offset_mm, back.label) == (120.0, 500.0, 10.0, "lab")
+
+
+def test_dome_reads_relight_files_without_optional_keys():
+    dome = parse_dome('{"directions": [{"x": 0, "y": 0, "z": 1}], "somethingNew": 3}')
+    assert len(dome) == 1 and dome.positions_3d is None and dome.extra == {"somethingNew": 3}
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("not json", "not JSON"),
+        ("[1, 2]", "JSON object"),
+        ('{"lightConfiguration": "laser"}', "lightConfiguration"),
+        ('{"directions": {"x": 1}}', "must be a list"),
+        ('{"directions": [{"x": 0, "y": 0, "z": "1"}]}', r"directions\[0\]"),
+        ('{"directions": [{"x": 0, "y": 0, "z": 0}]}', "zero vector"),
+        ('{"imageWidth": "wide"}', "imageWidth"),
+        ('{"directions": [{"x": 0, "y": 0, "z": 1}], "ledAdjust": []}', None),
+        ('{"directions": [{"x": 0, "y": 0, "z": 1}], "positions3d": [{"x": 0, "y": 0, "z": 1}, {"x": 1, "y": 0, "z": 1}]}', "one length"),
+    ],
+)
+def test_dome_malformed_files(text, message):
+    if message is None:
+        assert len(parse_dome(text)) == 1  # an empty optional list is fine
+        return
+    with pytest.raises(CalibrationFileError, match=message):
+        parse_dome(text, source="x.dome")
+
+
+# ----------------------------------------------------------------------------- dome profiles
+
+
+def _profile(**options):
+    return DomeProfile(leds=[3, 7, 9], directions=DIRECTIONS, **options)
+
+
+def test_profile_versions_are_added_never_overwritten(tmp_path):
+    path = tmp_path / "dome.json"
+    first = add_profile_version(path, _profile(dome_diameter_mm=500.0, source="cal-1"), label="dome A")
+    before = json.loads(path.read_text())["versions"][0]
+    second = add_profile_version(path, _profile(gains=[1.0, 0.8, 1.2], positions_mm=DIRECTIONS * 250, source="cal-2"))
+    assert (first.version, second.version) == (1, 2) and profile_versions(path) == [1, 2]
+    document = json.loads(path.read_text())
+    assert document["versions"][0] == before and document["dome"] == "dome A"
+    latest = read_profile(path)
+    assert latest.version == 2 and latest.source == "cal-2" and latest.created
+    assert latest.gains.tolist() == [1.0, 0.8, 1.2] and latest.positions_mm[1] == pytest.approx([150.0, 0.0, 200.0])
+    old = read_profile(path, version=1)
+    assert old.positions_mm is None and old.dome_diameter_mm == 500.0 and old.gains.tolist() == [1.0] * 3
+    assert old.direction(7) == pytest.approx([0.6, 0.0, 0.8])
+    with pytest.raises(KeyError, match="LED 4"):
+        old.direction(4)
+    with pytest.raises(CalibrationFileError, match="no version 5"):
+        read_profile(path, version=5)
+
+
+def test_a_broken_profile_file_is_left_untouched(tmp_path):
+    path = tmp_path / "dome.json"
+    path.write_text('{"format": "rtiflow-dome-profile", "format_version": 1, "versions": [{"version": 1}]}')
+    before = path.read_bytes()
+    with pytest.raises(CalibrationFileError, match="leds"):
+        read_profile(path)
+    path.write_text("{broken")
+    before = path.read_bytes()
+    with pytest.raises(CalibrationFileError, match="not JSON"):
+        add_profile_version(path, _profile())
+    assert path.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "document,message",
+    [
+        ({"format": "other"}, "not a dome profile"),
+        ({"format": "rtiflow-dome-profile", "format_version": 9, "versions": []}, "format_version"),
+        ({"format": "rtiflow-dome-profile", "format_version": 1, "versions": []}, "no versions"),
+        ({"format": "rtiflow-dome-profile", "format_version": 1, "versions": [{"version": 1}, {"version": 1}]}, "distinct"),
+        ({"format": "rtiflow-dome-profile", "format_version": 1,
+          "versions": [{"version": 1, "leds": [{"index": 1, "direction": [0, 0]}]}]}, "3 numbers"),
+        ({"format": "rtiflow-dome-profile", "format_version": 1,
+          "versions": [{"version": 1, "leds": [{"index": 1, "direction": [0, 0, 1], "gain": -1}]}]}, "gains"),
+    ],
+)
+def test_profile_malformed_documents(tmp_path, document, message):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(CalibrationFileError, match=message):
+        read_profile(path)
+
+
+def test_profile_validation():
+    with pytest.raises(ValueError, match="repeat"):
+        DomeProfile(leds=[1, 1], directions=DIRECTIONS[:2])
+    with pytest.raises(ValueError, match="shape"):
+        DomeProfile(leds=[1, 2], directions=DIRECTIONS)
+    assert np.linalg.norm(DomeProfile(leds=[1], directions=[[0, 0, 2]]).directions) == pytest.approx(1.0)

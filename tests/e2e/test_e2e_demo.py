@@ -1,0 +1,106 @@
+"""``rtiflow demo`` as a user runs it on a fresh machine: its own ephemeral Prefect API."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def clean_env(home: Path) -> dict:
+    """The environment of a fresh shell: no Prefect settings, HOME elsewhere."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env["HOME"] = str(home)
+    return env
+
+
+def rtiflow(*args, cwd, env, timeout=600) -> subprocess.CompletedProcess:
+    # ``python -c`` runs the same entry point as the ``rtiflow`` script, wherever it is installed
+    command = [sys.executable, "-c", "import sys; from flows.cli import main; sys.exit(main())", *args]
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def servers_of(pid: int) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines() if f"flows.localserver --parent {pid} " in line]
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("fresh")
+    home = tmp_path_factory.mktemp("home")
+    result = rtiflow("demo", "--leds", "12", "--size", "160x120", "--method", "ptm", "--holdout", "4",
+                     "--session-id", "first", "--json", "demo.json", cwd=work, env=clean_env(home))
+    return work, home, result
+
+
+def test_demo_runs_the_whole_path(demo_run):
+    work, home, result = demo_run
+    assert result.returncode == 0, result.stderr[-3000:]
+    out = result.stdout
+    for label in ("frames", "calibration error", "quality (fit)", "quality (unseen)", "bundle",
+                  "time per step", "published page", "view it"):
+        assert label in out, f"{label!r} missing from the summary:\n{out}"
+    assert "rtiflow serve rtiflow-demo/site" in out
+    assert len(out.splitlines()) <= 24  # one screen
+    page = work / "rtiflow-demo" / "site" / "first" / "index.html"
+    assert page.exists()
+    document = json.loads((work / "demo.json").read_text())
+    summary = document["summary"]
+    assert document["mode"] == "prefect" and document["prefect_startup_s"] > 0
+    assert summary["frames"] == 12 and summary["published"]["page"].endswith("first/index.html")
+    assert summary["calibration_error"]["mean_deg"] >= 0
+    assert summary["bundle"]["bytes"] > 0
+
+
+def test_demo_keeps_prefect_in_the_project_and_quiet(demo_run):
+    work, home, result = demo_run
+    assert (work / ".rtiflow" / "prefect" / "prefect.db").exists()
+    assert not (home / ".prefect").exists()  # never the user's home
+    noisy = [line for line in result.stderr.splitlines()
+             if "Traceback" in line or " | INFO " in line or " | ERROR " in line or "WARNING" in line]
+    assert not noisy, "\n".join(noisy[:20])
+
+
+def test_demo_leaves_no_server_behind(tmp_path):
+    """Killed hard in the middle, the demo's local Prefect server stops by itself."""
+    home = tmp_path / "home"
+    home.mkdir()
+    command = [sys.executable, "-c", "import sys; from flows.cli import main; sys.exit(main())",
+               "demo", "--leds", "12", "--size", "160x120", "--method", "ptm"]
+    child = subprocess.Popen(command, cwd=tmp_path, env=clean_env(home), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not servers_of(child.pid):
+        assert time.monotonic() < deadline and child.poll() is None
+        time.sleep(0.2)
+    child.kill()
+    child.wait(10)
+    deadline = time.monotonic() + 30
+    while servers_of(child.pid):
+        assert time.monotonic() < deadline, "the local Prefect server outlived its rtiflow process"
+        time.sleep(0.5)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--size", "10x10"], "size must be between 16x16"),
+        (["--dask-workers", "0"], "--dask-workers must be an integer >= 1"),
+        (["--dask-address", "10.0.0.1"], "--dask-address must look like tcp://HOST:PORT"),
+        (["--holdout", "1"], "--holdout must be 0 or at least 2"),
+    ],
+)
+def test_bad_options_give_one_line_and_exit_2(tmp_path, args, message):
+    result = rtiflow("demo", *args, cwd=tmp_path, env=clean_env(tmp_path))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [result.stderr.strip()]
+    assert result.stderr.startswith("rtiflow demo: error: ") and message in result.stderr
+    assert not (tmp_path / "rtiflow-demo").exists() and not (tmp_path / ".rtiflow").exists()
