@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from calib import Camera, calibrate
 from dome.scene import (
     Orthographic,
     Perspective,
+    SphereSpec,
     add_noise,
     default_scene,
     hemisphere_directions,
@@ -37,6 +39,10 @@ def angles(a, b):
 
 def run(name, width, height, count, kind, lens, noise, jpeg):
     scene = default_scene(width, height, pixel_size_mm=120.0 / width)
+    if lens is not None and lens < 30:  # a wide lens pushes the spheres out of the frame: move them in
+        r = 0.08 * height
+        scene = replace(scene, spheres=(SphereSpec((0.42 * height, 0.2 * width), r, "chrome"),
+                                        SphereSpec((0.58 * height, 0.8 * width), r, "black")))
     directions = hemisphere_directions(count, min_elevation_deg=20.0)
     lights = directions if kind == "directional" else directions * scene.dome_radius_mm
     camera = Orthographic() if lens is None else Perspective(lens, 36.0)

@@ -30,7 +30,8 @@ from calib.profile import (
     read_profile,
 )
 from calib.report import calibration_document, contact_sheet, contact_sheet_png
-from calib.sphere import Sphere, find_spheres, refine_sphere
+from calib.silhouette import Sphere, fit_silhouette, refine_on_frames, refine_sphere
+from calib.sphere import find_spheres
 
 __all__ = [
     "Calibration",
@@ -59,6 +60,7 @@ __all__ = [
     "contact_sheet_png",
     "find_highlight",
     "find_spheres",
+    "fit_silhouette",
     "fit_circle",
     "fit_cone",
     "fit_ellipse",
@@ -78,6 +80,7 @@ __all__ = [
     "read_lens",
     "read_lp",
     "read_profile",
+    "refine_on_frames",
     "refine_sphere",
     "spherical_positions",
     "sphere_geometry",

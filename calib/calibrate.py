@@ -35,8 +35,10 @@ from calib import _cv
 from calib.combine import average_directions, intersect_rays
 from calib.direction import Camera, SphereGeometry, highlight_direction, sphere_geometry
 from calib.errors import CalibrationError, SphereNotFoundError, TooFewLightsError
+from calib.geometry import CurveFit
 from calib.highlight import FailedHighlight, Highlight, find_highlight
-from calib.sphere import Sphere, find_spheres, fit_silhouette
+from calib.silhouette import Sphere, fit_silhouette
+from calib.sphere import find_spheres
 
 #: Side of a contact-sheet tile, pixels.
 THUMBNAIL = 128
@@ -92,6 +94,8 @@ class Calibration:
         ``thumbnails[i][s]`` for the contact sheet.
     gains : ndarray of shape (N,) or None
         Relative LED intensities from a white patch (see :func:`patch_gains`), when one was given.
+    warnings : tuple of str
+        Things a person should know (e.g. elliptical silhouettes under the orthographic model).
     """
 
     names: tuple[str, ...]
@@ -112,6 +116,7 @@ class Calibration:
     pixel_size_mm: float | None
     thumbnails: tuple
     gains: np.ndarray | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def valid(self) -> np.ndarray:
@@ -212,7 +217,15 @@ def _detect(frames, count, detect_size, report, shape_of):
         report()
     found = find_spheres(np.asarray(small, np.float32))
     offset = (factor - 1) / 2.0
-    return [Sphere((s.center[0] * factor + offset, s.center[1] * factor + offset), s.radius * factor) for s in found]
+    spheres = []
+    for s in found:
+        ellipse = None
+        if s.elliptical:
+            e = s.ellipse
+            ellipse = CurveFit((e.center[0] * factor + offset, e.center[1] * factor + offset),
+                               (e.axes[0] * factor, e.axes[1] * factor), e.angle, e.rms * factor, e.inliers)
+        spheres.append(Sphere((s.center[0] * factor + offset, s.center[1] * factor + offset), s.radius * factor, ellipse))
+    return spheres
 
 
 def _thumbnail(crop, origin) -> Thumbnail:
@@ -355,7 +368,7 @@ def calibrate(
         sphere = guess
         if refine or guess.source == "auto":
             fitted = fit_silhouette(stack.max(axis=0), np.median(stack, axis=0), local.center, local.radius,
-                                    frames=stack, source="user-refined" if guess.source == "user" else guess.source,
+                                    ellipse=local.ellipse if local.elliptical else None, frames=stack, source="user-refined" if guess.source == "user" else guess.source,
                                     search=0.15 if guess.source == "user" else 0.1)
             if fitted is not None:
                 moved = np.hypot(fitted.center[0] - local.center[0], fitted.center[1] - local.center[1])
@@ -444,6 +457,14 @@ def calibrate(
         common = Counter(r for r in rejected.values()).most_common(1)
         why = f" (most often: {common[0][0]})" if common else ""
         raise TooFewLightsError(f"only {valid} of {count} frames gave a usable highlight, {min_lights} needed{why}")
+    warnings = []
+    if camera.orthographic:
+        for k, sphere in enumerate(final):
+            if sphere.ellipse is not None and sphere.ellipse.axes[1] < 0.98 * sphere.ellipse.axes[0]:
+                ratio = sphere.ellipse.axes[1] / sphere.ellipse.axes[0]
+                warnings.append(f"sphere {k + 1}'s silhouette is elliptical (axes ratio {ratio:.3f}): the lens is "
+                                "wide; give its focal length and sensor width for the perspective model")
+    warnings.extend(dropped)
     return Calibration(
         names=names,
         image_shape=tuple(int(v) for v in image_shape),
@@ -463,4 +484,5 @@ def calibrate(
         pixel_size_mm=pixel_size_mm,
         thumbnails=tuple(tuple(t) for t in thumbs),
         gains=patch_gains(patch_means, final_dirs) if white_patch is not None else None,
+        warnings=tuple(warnings),
     )

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.sphere import Sphere
+from calib.silhouette import Sphere
 
 
 @dataclass(frozen=True)

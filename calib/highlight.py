@@ -31,7 +31,7 @@ import numpy as np
 from scipy import ndimage
 
 from calib import _cv
-from calib.sphere import Sphere, on_sphere
+from calib.silhouette import Sphere, on_sphere
 
 
 @dataclass(frozen=True)

@@ -144,6 +144,7 @@ def calibration_document(cal: Calibration, *, source: str | None = None, lp_name
         "spheres": spheres,
         "lights": lights,
         "rejected": [{"name": n, "reason": r} for n, r in cal.rejected.items()],
+        "warnings": list(cal.warnings),
         "summary": summary,
     }
 

@@ -172,9 +172,13 @@ def check_options(
         raise ValueError(f"planes: {method} takes a multiple of 3 from 6 to 36, got {planes}")
     if isinstance(quality, bool) or int(quality) != quality or not 1 <= quality <= 100:
         raise ValueError(f"quality must be an integer from 1 to 100, got {quality!r}")
-    for name, value in (("sigma", sigma), ("regularisation", regularisation)):
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    if sigma is not None and not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma must be a positive number, got {sigma!r}")
+    if regularisation is not None:
+        polynomial = method in _FIXED_PLANES  # a ridge weight, where 0 is plain least squares
+        if not np.isfinite(regularisation) or regularisation < 0 or (regularisation == 0 and not polynomial):
+            rule = "a number >= 0" if polynomial else "a positive number"
+            raise ValueError(f"regularisation must be {rule}, got {regularisation!r}")
     if isinstance(resolution, bool) or int(resolution) != resolution or not 3 <= resolution <= 20:
         raise ValueError(f"resolution must be an integer from 3 to 20, got {resolution!r}")
     holdout_indices(0, holdout)

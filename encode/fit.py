@@ -40,6 +40,7 @@ __all__ = [
     "LinearProjector",
     "LptmProjector",
     "as_float_pixels",
+    "ridge_inverse",
     "polynomial_projector",
     "lptm_base_weights",
     "lptm_projector",
@@ -93,19 +94,49 @@ class LinearProjector:
         return out
 
 
-def polynomial_projector(weights) -> LinearProjector:
-    """Return the RGB least-squares projector for light terms ``weights`` (N × T): 3T planes.
+def ridge_inverse(weights, ridge: float = 0.0) -> np.ndarray:
+    """Return the (T × N) least-squares solver of the terms ``weights`` (N × T), optionally ridged.
+
+    With ``ridge`` = λ > 0 it is ``(AᵀA + λ·s·D)⁻¹Aᵀ``: ``s`` is the mean diagonal of ``AᵀA`` (so
+    λ does not depend on the number of lights) and ``D`` leaves the constant term 0 unpenalised.
+    λ = 0 is relight's plain least squares.
 
     Raises
     ------
     ValueError
         If there are fewer lights than terms, or the terms are degenerate at these lights.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[1.0, -1.0], [1.0, 0.0], [1.0, 1.0]])
+    >>> (ridge_inverse(a) @ [1.0, 2.0, 3.0]).round(6).tolist()
+    [2.0, 1.0]
+    >>> (ridge_inverse(a, 1.0) @ [1.0, 2.0, 3.0]).round(6).tolist()
+    [2.0, 0.444444]
     """
     a = np.asarray(weights, dtype=np.float64)
     n, t = a.shape
     if n < t or np.linalg.matrix_rank(a) < t:
         raise ValueError(f"{t} terms cannot be fitted from these {n} lights (rank-deficient design)")
-    inverse = np.linalg.pinv(a)  # (T, N)
+    if not np.isfinite(ridge) or ridge < 0:
+        raise ValueError(f"ridge must be a number >= 0, got {ridge!r}")
+    if ridge == 0:
+        return np.linalg.pinv(a)
+    gram = a.T @ a
+    penalty = np.full(t, ridge * np.trace(gram) / t)
+    penalty[0] = 0.0
+    return np.linalg.solve(gram + np.diag(penalty), a.T)
+
+
+def polynomial_projector(weights, *, ridge: float = 0.0) -> LinearProjector:
+    """Return the RGB least-squares projector for light terms ``weights`` (N × T): 3T planes.
+
+    ``ridge`` as :func:`ridge_inverse`.
+    """
+    a = np.asarray(weights, dtype=np.float64)
+    n, t = a.shape
+    inverse = ridge_inverse(a, ridge)  # (T, N)
     matrix = np.einsum("ti,kl->iktl", inverse, np.eye(3)).reshape(3 * n, 3 * t)
     return LinearProjector(matrix.astype(np.float32), np.zeros(3 * t, np.float32))
 
@@ -158,8 +189,8 @@ class LptmProjector:
         return np.concatenate([base, self.inverse.astype(np.float32) @ luminance], axis=0).T
 
 
-def lptm_projector(lights, nterms: int) -> LptmProjector:
-    """Return the LPTM projector (``nterms`` 3 or 6: 6 or 9 planes).
+def lptm_projector(lights, nterms: int, *, ridge: float = 0.0) -> LptmProjector:
+    """Return the LPTM projector (``nterms`` 3 or 6: 6 or 9 planes); ``ridge`` as :func:`ridge_inverse`.
 
     Examples
     --------
@@ -169,10 +200,7 @@ def lptm_projector(lights, nterms: int) -> LptmProjector:
     >>> (lptm_projector(lights, 3)(pixels).round(2) + 0.0).tolist()
     [[200.0, 100.0, 50.0, 255.0, 0.0, 0.0]]
     """
-    a = ptm_weights(lights, nterms)
-    if a.shape[0] < nterms or np.linalg.matrix_rank(a) < nterms:
-        raise ValueError(f"{nterms} terms cannot be fitted from these {a.shape[0]} lights")
-    return LptmProjector(lptm_base_weights(lights), np.linalg.pinv(a))
+    return LptmProjector(lptm_base_weights(lights), ridge_inverse(ptm_weights(lights, nterms), ridge))
 
 
 def response_operator(nlights: int, *, resample=None, ycc: bool = False) -> np.ndarray:

@@ -3,7 +3,8 @@
 :func:`fit_method` takes a sample of pixels (S, N, 3) at the N fit lights and returns everything
 the projection pass and ``info.json`` need: the projector, per-plane ``scale``/``bias`` from the
 sample's coefficients (0.25 %/99.75 % quantiles, as relight), the quantised basis and ``range``
-for the PCA types, and the kernel widths with how they were chosen.
+for the PCA types, and the cross-validated settings (RBF sigma, BILINEAR prior width and Tikhonov
+weight, PTM/LPTM/HSH ridge weight) with how they were chosen (:mod:`encode.tuning`).
 
 Examples
 --------
@@ -42,6 +43,7 @@ from encode.tuning import (
     REGULARISATIONS,
     choose_bilinear_prior,
     choose_rbf_sigma,
+    choose_ridge,
     default_sigma,
 )
 from encode.weights import hsh_weights, ptm_weights
@@ -72,18 +74,37 @@ def _quantisation(coeffs: np.ndarray, *, raw: int = 0) -> tuple[np.ndarray, np.n
     return scale, bias
 
 
-def _polynomial(sample, lights, method: str, planes: int) -> Fitted:
+def _polynomial(sample, lights, method: str, planes: int, ridge: float | None) -> Fitted:
+    extra: dict = {}
     if method == "lptm":
-        projector = lptm_projector(lights, planes - 3)
+        terms = ptm_weights(lights, planes - 3)
         info = {"type": "ptm", "colorspace": "lrgb"}
         raw = 3
     else:
-        weigh = ptm_weights if method == "ptm" else hsh_weights
-        projector = polynomial_projector(weigh(lights, planes // 3))
+        terms = (ptm_weights if method == "ptm" else hsh_weights)(lights, planes // 3)
         info = {"type": method, "colorspace": "rgb"}
         raw = 0
+    if ridge is None:
+        pick = np.unique(np.linspace(0, sample.shape[0] - 1, min(sample.shape[0], CV_PIXELS)).astype(np.int64))
+        x = sample[pick]
+        if method == "lptm":
+            base_luma = lptm_projector(lights, planes - 3)(x)[:, :3]
+            total = base_luma.sum(axis=1)
+            gain = np.divide(1.0, total, out=np.zeros_like(total), where=total > 1e-3)
+            sources = x.sum(axis=2, keepdims=True) * (gain[:, None, None] * base_luma[:, None, :])
+        else:
+            sources = x
+        tuning = choose_ridge(terms, sources, x, max_pixels=CV_PIXELS)
+        ridge = tuning.value[0]
+        extra["ridge"] = {"value": ridge, **tuning.as_dict()}
+    else:
+        extra["ridge"] = {"value": float(ridge), "chosen_by": "given"}
+    if method == "lptm":
+        projector = lptm_projector(lights, planes - 3, ridge=ridge)
+    else:
+        projector = polynomial_projector(terms, ridge=ridge)
     scale, bias = _quantisation(projector(sample), raw=raw)
-    return Fitted(projector, scale, bias, info)
+    return Fitted(projector, scale, bias, info, extra)
 
 
 def _reconstruct(coeffs, scale, bias, mean, vectors, *, ycc: bool) -> np.ndarray:
@@ -123,8 +144,8 @@ def fit_method(
     sigma : float, optional
         RBF kernel width or BILINEAR prior width; cross-validated when omitted.
     regularisation : float, optional
-        BILINEAR Tikhonov weight; cross-validated with the prior width when both are omitted,
-        else 0.1.
+        BILINEAR Tikhonov weight, or the PTM/LPTM/HSH ridge weight (0: plain least squares, as
+        relight); cross-validated when omitted.
     resolution : int, optional
         BILINEAR grid side.
 
@@ -135,7 +156,7 @@ def fit_method(
     x = np.asarray(sample, dtype=np.float32)
     lights = np.asarray(lights, dtype=np.float64)
     if method in ("ptm", "lptm", "hsh"):
-        return _polynomial(x, lights, method, planes)
+        return _polynomial(x, lights, method, planes, regularisation)
     ycc = method == "ycc"
     kind = ycc_base if ycc else method
     n = lights.shape[0]

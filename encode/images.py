@@ -24,6 +24,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from encode.colour import srgb_decode, srgb_encode
 from encode.errors import InputError
 from encode.probe import ImageHeader, check_images, probe_image

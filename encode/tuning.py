@@ -1,4 +1,4 @@
-"""Choosing the kernel widths by leave-one-light-out cross-validation on the pixel sample.
+"""Choosing kernel widths and regularisation by leave-one-light-out cross-validation.
 
 An RBF bundle renders a light by blending the per-light basis values with a normalised Gaussian
 of width sigma (relight C++/relight.js, reference §3.2.4). Sigma changes nothing at encode time,
@@ -8,8 +8,13 @@ viewer would use, and the sigma with the best mean PSNR over the lights wins. BI
 resampling prior width and Tikhonov weight are chosen the same way, each light being predicted by
 the grid resampled from the others.
 
-Both searches scan multiples of a default width set by the light density: relight's 0.125 for
-100 lights, scaled with the typical light spacing, which goes as 1/√N: ``σ = 0.125·√(100/N)``.
+PTM, LPTM and HSH fits get a ridge weight on their non-constant terms, chosen by the exact
+closed-form leave-one-light-out of a linear smoother; 0 (relight's plain least squares) is one of
+the candidates and wins on well-spread domes, while scattered hand-held lights gain up to 2 dB.
+
+The two width searches scan multiples of a default width set by the light density: relight's
+0.125 for 100 lights, scaled with the typical light spacing, which goes as 1/√N:
+``σ = 0.125·√(100/N)``.
 On the RealRTI stacks (40 and 60 fit lights) cross-validation picks 0.19–0.20 for RBF, within
 1.0–1.25× of this rule, where relight's fixed 0.125 loses 0.5–1 dB at held-out lights and
 RelightLab's ``0.125·100/N`` (0.31 for 40 lights) loses up to 2 dB
@@ -27,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from encode.fit import ridge_inverse
 from encode.resample import PRIOR_CUTOFF
 from encode.weights import bilinear_weights, octahedral_directions, rbf_weights
 
@@ -40,6 +46,8 @@ __all__ = [
     "loo_psnr",
     "choose_rbf_sigma",
     "choose_bilinear_prior",
+    "loo_ridge_weights",
+    "choose_ridge",
 ]
 
 #: relight's default width for about 100 lights; :func:`default_sigma` scales it with density.
@@ -52,6 +60,9 @@ SIGMA_FACTORS = tuple(float(f) for f in np.round(np.geomspace(0.3, 3.0, 21), 4))
 #: Multipliers of :func:`default_sigma` scanned for the BILINEAR prior, and the Tikhonov weights.
 PRIOR_FACTORS = (0.5, 0.6, 0.72, 0.85, 1.0, 1.2, 1.45, 1.75)
 REGULARISATIONS = (0.01, 0.03, 0.1, 0.3, 1.0)
+#: Ridge weights scanned for PTM/LPTM/HSH (relative to the mean diagonal of AᵀA; 0 is relight's
+#: plain least squares).
+RIDGES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
 
 
 @dataclass(frozen=True)
@@ -240,3 +251,46 @@ def choose_bilinear_prior(
             rows.append((sigma, float(k), loo_psnr(_loo_from_priors(forward, priors, float(k)), x, x)))
     best = max(rows, key=lambda r: r[2])
     return Tuning((best[0], best[1]), best[2], candidates=rows)
+
+
+def loo_ridge_weights(weights, ridge: float) -> np.ndarray:
+    """Return (N, N) weights predicting each light from the others by the (ridge) term fit.
+
+    For a linear smoother ``H = A·(AᵀA + Λ)⁻¹Aᵀ`` the fit without light i predicts it as
+    ``(Σ_j H_ij y_j − H_ii y_i)/(1 − H_ii)``: the exact leave-one-out, in closed form.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.ones((4, 1))                      # a constant: predict each light by the others' mean
+    >>> loo_ridge_weights(a, 0.0).round(3).tolist()[0]
+    [0.0, 0.333, 0.333, 0.333]
+    """
+    a = np.asarray(weights, dtype=np.float64)
+    h = a @ ridge_inverse(a, ridge)
+    d = np.clip(np.diag(h), None, 1 - 1e-9)
+    out = (h - np.diag(np.diag(h))) / (1.0 - d)[:, None]
+    return out
+
+
+def choose_ridge(weights, sources, targets, *, ridges=RIDGES, max_pixels: int = 8192) -> Tuning:
+    """Cross-validate the ridge weight of a PTM/HSH-style term fit (exact leave-one-light-out).
+
+    Parameters
+    ----------
+    weights : array_like of shape (N, T)
+        The light terms at the fit lights.
+    sources, targets : array_like of shape (S, N, 3)
+        What the terms fit (RGB samples; for LPTM the luminance times the base colour) and what the
+        prediction should match.
+
+    Returns
+    -------
+    Tuning
+        ``value == (ridge,)``.
+    """
+    src = _flat(_subsample(sources, max_pixels))
+    tgt = _flat(_subsample(targets, max_pixels))
+    rows = [(float(r), loo_psnr(loo_ridge_weights(weights, float(r)), src, tgt)) for r in ridges]
+    best = max(rows, key=lambda r: r[1])
+    return Tuning((best[0],), best[1], candidates=rows)

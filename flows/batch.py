@@ -12,8 +12,6 @@ Run twice over the same folder, the second pass finds every capture up to date a
 nothing: that is what makes it safe to run on a schedule (``rtiflow batch --serve --cron``).
 """
 
-from __future__ import annotations
-
 import time
 from pathlib import Path
 

@@ -14,8 +14,6 @@ crash of the run switches the dome off (``on_failure`` / ``on_crashed`` hooks). 
 again with the same ``session_id`` resumes the capture at its first missing LED.
 """
 
-from __future__ import annotations
-
 import time
 from pathlib import Path
 

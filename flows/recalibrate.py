@@ -14,8 +14,6 @@ Two cases, one flow (:func:`recalibrate`):
   settings and site.
 """
 
-from __future__ import annotations
-
 import time
 from pathlib import Path
 

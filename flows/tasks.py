@@ -13,8 +13,6 @@ Progress bars: the command line installs a sink with :func:`set_progress_sink`; 
 in this process report ``(step, done, total)`` to it (tasks on Dask workers report nothing).
 """
 
-from __future__ import annotations
-
 import threading
 from collections.abc import Callable
 

@@ -1,7 +1,7 @@
 """``rtiflow calibrate``: light directions from the reflective spheres in a folder of images.
 
 Writes the ``.lp`` (the frames with a light, in sorted name order; names relative to the
-``.lp``'s folder), ``calib.json`` and ``calib-contact.png`` beside it, and optionally a relight
+``.lp``'s folder when the images are below it, else absolute), ``calib.json`` and ``calib-contact.png`` beside it, and optionally a relight
 ``.dome`` and a new version of a dome profile. ``--sphere X,Y,R`` takes image pixels with x to
 the right and y down from the top-left corner, as image viewers show them.
 
@@ -103,11 +103,12 @@ def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
 
 
 def _entry_names(paths, lp_path: Path) -> list[str]:
+    """Image names for the .lp: relative to its folder when below it, else absolute."""
     folder = lp_path.resolve().parent
     names = []
     for path in paths:
-        relative = os.path.relpath(path.resolve(), folder)
-        names.append(Path(relative).as_posix())
+        path = path.resolve()
+        names.append(path.relative_to(folder).as_posix() if path.is_relative_to(folder) else path.as_posix())
     return names
 
 
@@ -129,9 +130,9 @@ def run(args) -> int:
     with progress_bar(f"calibrating {len(paths)} images") as report:
         cal = calibrate(
             stack, names=stack.names, spheres=args.spheres, camera=camera, pixel_size_mm=pixel_size,
-            refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch, progress=report,
+            refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch,
+            dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm else None, progress=report,
         )
-    lp_path.parent.mkdir(parents=True, exist_ok=True)
     entry_names = _entry_names(paths, lp_path)
     keep = cal.valid
     lp_text = format_lp([n for n, k in zip(entry_names, keep) if k], cal.directions[keep])
@@ -162,6 +163,8 @@ def run(args) -> int:
             staged.append((stage_bytes(path, data), Path(path)))
         for tmp, path in staged:
             os.replace(tmp, path)
+    except OSError as exc:
+        raise CalibrationError(f"{exc.filename or lp_path.parent}: cannot write the results ({exc.strerror or exc})") from None
     finally:
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
@@ -178,5 +181,7 @@ def run(args) -> int:
     print(f"calibrated {summary['valid']} of {summary['frames']} images from {summary['spheres']} sphere(s){spread}")
     for name, reason in cal.rejected.items():
         print(f"  rejected {name}: {reason}")
+    for warning in cal.warnings:
+        print(f"  warning: {warning}")
     print(f"wrote {lp_path}, calib.json and calib-contact.png in {lp_path.parent}")
     return 0

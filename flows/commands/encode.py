@@ -62,7 +62,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--sigma", type=float, metavar="S",
                         help="rbf kernel / bilinear prior width (default: cross-validated on the lights)")
     parser.add_argument("--regularisation", type=float, metavar="K",
-                        help="bilinear Tikhonov weight (default: cross-validated)")
+                        help="bilinear Tikhonov weight, or ptm/lptm/hsh ridge weight (0: plain least "
+                        "squares); default: cross-validated")
     parser.add_argument("--resolution", type=int, default=8, metavar="R", help="bilinear grid side")
     parser.add_argument("--holdout", type=int, metavar="K", help="leave every K-th light out of the fit")
     parser.add_argument("--sample-budget", default="32", metavar="MB",

@@ -2,7 +2,6 @@
 
 import functools
 
-import numpy as np
 import pytest
 
 from dome.scene import Orthographic, Perspective, default_scene, hemisphere_directions, render

@@ -46,8 +46,11 @@ def test_near_lights_perspective_two_spheres_give_positions(synthetic):
 def test_elliptical_spheres_under_a_known_wide_lens(synthetic):
     scene, lights, frames = synthetic(focal=28.0)
     cal = calibrate(frames, camera=Camera.from_lens(28.0, 36.0, scene.width))
-    assert all(s.elliptical for s in cal.spheres)
+    assert all(s.elliptical for s in cal.spheres) and not cal.warnings
     assert angles_deg(cal.directions, lights).mean() < 0.25
+    # without the lens the orthographic model is wrong here, and says so
+    guessed = calibrate(frames)
+    assert len(guessed.warnings) == 2 and "elliptical" in guessed.warnings[0]
 
 
 def test_noise_and_jpeg_frames(synthetic):
@@ -136,3 +139,14 @@ def test_bad_arguments(synthetic):
         calibrate(frames, min_lights=0)
     with pytest.raises(CalibrationError, match="no frames"):
         calibrate([])
+
+
+def test_one_sphere_and_a_known_dome_radius_place_near_lights_on_the_dome(synthetic):
+    scene, lights, frames = synthetic(spheres=1, kind="point", focal=35.0)
+    camera = Camera.from_lens(35.0, 36.0, scene.width)
+    at_sphere = calibrate(frames, camera=camera)
+    on_dome = calibrate(frames, camera=camera, pixel_size_mm=scene.pixel_size_mm, dome_radius_mm=scene.dome_radius_mm)
+    assert set(on_dome.direction_sources) == {"dome"} and set(at_sphere.direction_sources) == {"mean"}
+    # seen from one sphere a near light is several degrees off the centre's direction; on the dome it is not
+    assert angles_deg(at_sphere.directions, lights).mean() > 3.0
+    assert angles_deg(on_dome.directions, lights).max() < 0.6

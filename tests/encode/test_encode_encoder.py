@@ -243,6 +243,8 @@ def test_progress_reports_every_image_and_band(tmp_path):
         ({"method": "rbf", "ycc_planes": (6, 6)}, "only for method ycc"),
         ({"method": "rbf", "quality": 0}, "quality"),
         ({"method": "rbf", "sigma": -1.0}, "sigma"),
+        ({"method": "bilinear", "regularisation": 0.0}, "regularisation must be a positive number"),
+        ({"method": "hsh", "regularisation": -1.0}, "regularisation must be a number >= 0"),
         ({"method": "bilinear", "resolution": 2}, "resolution"),
         ({"method": "rbf", "holdout": 1}, "holdout"),
         ({"method": "rbf", "sample_budget": "lots"}, "sample_budget"),
@@ -253,6 +255,15 @@ def test_progress_reports_every_image_and_band(tmp_path):
 def test_bad_options_name_the_option(options, message):
     with pytest.raises(ValueError, match=message):
         check_options(**options)
+
+
+def test_polynomial_ridge_is_cross_validated_or_given(tmp_path):
+    paths = write_stack(tmp_path / "in", hsh_stack())
+    chosen = encode_images(paths, LIGHTS, method="hsh").info.extra["ridge"]
+    assert chosen["chosen_by"] == "leave-one-light-out" and chosen["value"] == 0.0  # exact HSH data
+    assert check_options(method="hsh", regularisation=0.0)["regularisation"] == 0.0
+    given = encode_images(paths, LIGHTS, method="lptm", regularisation=0.1).info.extra["ridge"]
+    assert given == {"value": 0.1, "chosen_by": "given"}
 
 
 def test_too_few_fit_lights(tmp_path):

@@ -10,10 +10,12 @@ from encode.tuning import (
     Tuning,
     choose_bilinear_prior,
     choose_rbf_sigma,
+    choose_ridge,
     default_sigma,
     loo_bilinear_weights,
     loo_psnr,
     loo_rbf_weights,
+    loo_ridge_weights,
 )
 from encode.weights import bilinear_weights, rbf_weights
 
@@ -113,3 +115,38 @@ def test_batched_loo_bilinear_equals_refitting_without_each_light():
         others = np.delete(np.arange(40), j)
         m = resample_matrix(FIT[others], 6, sigma=0.25, regularisation=0.05)
         np.testing.assert_allclose(w[j, others], bilinear_weights(FIT[j], 6)[0] @ m, atol=1e-12)
+
+
+def test_closed_form_loo_ridge_equals_refitting():
+    from encode.fit import ridge_inverse
+    from encode.weights import hsh_weights
+
+    a = hsh_weights(FIT)
+    w = loo_ridge_weights(a, 0.0)
+    for j in (0, 21):
+        others = np.delete(np.arange(40), j)
+        np.testing.assert_allclose(w[j, others], a[j] @ ridge_inverse(a[others]), atol=1e-10)
+        assert w[j, j] == 0
+    # with a ridge the penalty is fixed by the full set: refit with that same penalty
+    penalty = np.full(9, 0.05 * np.trace(a.T @ a) / 9)
+    penalty[0] = 0
+    w = loo_ridge_weights(a, 0.05)
+    others = np.delete(np.arange(40), 7)
+    refit = np.linalg.solve(a[others].T @ a[others] + np.diag(penalty), a[others].T)
+    np.testing.assert_allclose(w[7, others], a[7] @ refit, atol=1e-10)
+
+
+def test_ridge_is_zero_for_exact_polynomials_and_positive_for_sparse_noisy_lights():
+    from encode.weights import hsh_weights
+
+    a = hsh_weights(FIT)
+    exact = np.einsum("nt,stk->snk", a, np.random.default_rng(5).normal(size=(300, 9, 3)) * 20 + 100)
+    assert choose_ridge(a, exact, exact).value == (0.0,)
+    rng = np.random.default_rng(1)
+    z = rng.uniform(0.2, 1, 11)  # 11 scattered hand-held lights for 9 terms: plain least squares overfits
+    phi = rng.uniform(0, 2 * np.pi, 11)
+    sparse = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], 1)
+    shaded = shading(sparse, 300) + rng.normal(scale=6.0, size=(300, 11, 3))
+    tuning = choose_ridge(hsh_weights(sparse), shaded, shaded)
+    assert tuning.value[0] > 0
+    assert tuning.psnr > dict(tuning.candidates)[0.0] + 1.0

@@ -24,7 +24,6 @@ atexit.register(shutil.rmtree, _HOME, ignore_errors=True)
 if "prefect" not in sys.modules:
     os.environ["PREFECT_HOME"] = str(_HOME)
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
-os.environ.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "WARNING")
 
 
 @pytest.fixture(scope="session")
