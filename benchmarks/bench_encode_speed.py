@@ -4,7 +4,8 @@ Synthetic stacks of 48 lights (a textured relief under each light, written as q9
 temporary folder) at 1024², 2048² and, with ``--big``, 4096². For each size three child
 processes run, so each has its own peak RSS (``ru_maxrss`` from ``wait4``):
 
-- ``decode``: read the 48 JPEGs with the encoder's reader on ``--workers`` threads and drop them
+- ``decode``: decode the 48 JPEGs with the encoder's reader (OpenCV, no colour conversion) on
+  ``--workers`` threads and drop them
   (the floor: no encoder can be faster than decoding its input once);
 - ``encode rbf18`` and ``encode bilinear18``: the whole ``encode_folder_to`` (decode into the pixel
   stack, fit, project, quantise, write the plane JPEGs), with the time of each stage.
@@ -26,15 +27,15 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 NLIGHTS = 48
 
 
-def dome(n: int) -> np.ndarray:
+def dome(n: int):
+    import numpy as np
+
     i = np.arange(n) + 0.5
     z = 1 - i / n * (1 - np.sin(np.radians(15)))
     r = np.sqrt(1 - z * z)
@@ -43,8 +44,9 @@ def dome(n: int) -> np.ndarray:
 
 
 def write_stack(folder: Path, size: int) -> list[Path]:
-    """Write 48 JPEGs of a textured relief, one per light, built a band of rows at a time."""
+    """Write 48 JPEGs of a textured relief, one per light."""
     import cv2
+    import numpy as np
 
     rng = np.random.default_rng(0)
     tile = cv2.GaussianBlur(rng.normal(size=(512, 512)).astype(np.float32), (0, 0), 2.0)
@@ -72,8 +74,8 @@ def child_decode(folder: Path, workers: int) -> dict:
 
     paths = sorted(folder.glob("*.jpg"))
     start = time.perf_counter()
-    with ThreadPoolExecutor(workers) as pool:
-        for _ in pool.map(lambda p: read_image_uint8(p).shape, paths):
+    with ThreadPoolExecutor(workers) as pool:  # the encoder's decode: same reader, same threads
+        for _ in pool.map(lambda p: read_image_uint8(p, bgr=True).shape, paths):
             pass
     return {"seconds": time.perf_counter() - start}
 
@@ -110,6 +112,8 @@ def child_encode(folder: Path, out: Path, method: str, workers: int) -> dict:
 
 
 def run_child(args: list[str]) -> dict:
+    # The parent stays small (no numpy, the stacks are written by a child too): Linux starts a
+    # child's ru_maxrss at the size of the process that spawned it.
     process = subprocess.Popen([sys.executable, __file__, "--child", *args], stdout=subprocess.PIPE)
     output = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
@@ -138,7 +142,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.child:
         kind, *rest = args.child
-        if kind == "decode":
+        if kind == "make":
+            start = time.perf_counter()
+            write_stack(Path(rest[0]), int(rest[1]))
+            result = {"seconds": time.perf_counter() - start}
+        elif kind == "decode":
             result = child_decode(Path(rest[0]), int(rest[1]))
         else:
             result = child_encode(Path(rest[0]), Path(rest[1]), rest[2], int(rest[3]))
@@ -153,9 +161,8 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory(prefix="rtiflow-speed-") as scratch:
             folder = Path(scratch) / "in"
             folder.mkdir()
-            made = time.perf_counter()
-            write_stack(folder, size)
-            print(f"{size}²: stack written in {time.perf_counter() - made:.0f} s", flush=True)
+            made = run_child(["make", str(folder), str(size)])
+            print(f"{size}²: stack written in {made['seconds']:.0f} s", flush=True)
             floor = best_of(args.repeats, ["decode", str(folder), str(args.workers)])
             lines.append(
                 f"| {size}² | decode 48 JPEGs (floor) | {floor['seconds']:.2f} | 1.00 | {floor['cpu']:.2f} | 1.00 | "

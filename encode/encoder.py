@@ -323,13 +323,13 @@ def encode_images(
     try:
         def load(slot: int) -> None:
             path = paths[fit[slot]]
-            image = read_image_uint8(path, space=opts["space"], profile=opts["colorprofile"])
+            image = read_image_uint8(path, space=opts["space"], profile=opts["colorprofile"], bgr=True)
             if image.shape[:2] != (height, width):
                 raise InputError(
                     f"{path}: decodes to {image.shape[1]}x{image.shape[0]}, expected {width}x{height}"
                 )
-            stack.write_image(slot, image)
-            sample[:, slot, :] = image.reshape(-1, 3)[pick]
+            stack.write_image(slot, image, bgr=True)
+            sample[:, slot, :] = image.reshape(-1, 3)[pick][:, ::-1]
 
         _parallel(load, nfit, opts["workers"], tick)
         fitted = fit_method(

@@ -48,8 +48,8 @@ SPACES = ("auto", "srgb", "linear")
 PROFILES = ("sRGB", "RGB")
 
 
-def _decode(path: Path) -> np.ndarray:
-    """Decode a file to an RGB array (H, W, 3) of its stored dtype (uint8, uint16 or float32)."""
+def _decode(path: Path, *, bgr: bool = False) -> np.ndarray:
+    """Decode a file to an RGB (or BGR) array (H, W, 3) of its stored dtype (uint8, uint16, float32)."""
     try:
         data = np.fromfile(path, dtype=np.uint8)
     except FileNotFoundError:
@@ -65,14 +65,18 @@ def _decode(path: Path) -> np.ndarray:
     image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise InputError(f"{path}: corrupt or unreadable image (cannot decode it)")
-    if image.ndim == 2:
-        image = cv2.cvtColor(image, cv2.COLOR_GRAY2RGB)
-    elif image.shape[2] == 4:
-        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
-    elif image.shape[2] == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-    else:
-        raise InputError(f"{path}: {image.shape[2]} channels, expected grey, RGB or RGBA")
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    conversions = {
+        (1, False): cv2.COLOR_GRAY2RGB,
+        (1, True): cv2.COLOR_GRAY2BGR,
+        (3, False): cv2.COLOR_BGR2RGB,
+        (4, False): cv2.COLOR_BGRA2RGB,
+        (4, True): cv2.COLOR_BGRA2BGR,
+    }
+    if channels not in (1, 3, 4):
+        raise InputError(f"{path}: {channels} channels, expected grey, RGB or RGBA")
+    if (channels, bgr) in conversions:
+        image = cv2.cvtColor(image, conversions[channels, bgr])
     if image.dtype not in (np.uint8, np.uint16, np.float32):
         raise InputError(f"{path}: unsupported sample type {image.dtype}")
     return image
@@ -141,7 +145,7 @@ def _lut(bits: int, linear_in: bool, profile: str) -> np.ndarray | None:
     return np.round(x * 255).astype(np.uint8)
 
 
-def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB") -> np.ndarray:
+def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB", bgr: bool = False) -> np.ndarray:
     """Read an image as uint8 RGB in the encoder's working space (the stack's storage).
 
     Parameters
@@ -153,6 +157,8 @@ def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB") -> np.
     profile : {"sRGB", "RGB"}, optional
         The working space: sRGB display values (default) or linear RGB (relight-cli's default,
         ``colorprofile: "RGB"``).
+    bgr : bool, optional
+        Return the channels in OpenCV's B, G, R order (saves a colour conversion pass).
 
     Returns
     -------
@@ -168,7 +174,7 @@ def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB") -> np.
     """
     _check_options(space, profile)
     path = Path(path)
-    image = _decode(path)
+    image = _decode(path, bgr=bgr)
     linear_in = _is_linear(image.dtype, space)
     if image.dtype == np.float32:
         out = np.empty(image.shape, np.uint8)

@@ -76,14 +76,19 @@ class PixelStack:
     def _offset(self, band: int) -> int:
         return self.bands[band][0] * self.width * 3 * self.count
 
-    def write_image(self, index: int, image: np.ndarray) -> None:
-        """Store image ``index`` (uint8, shape (height, width, 3)); safe to call from several threads."""
+    def write_image(self, index: int, image: np.ndarray, *, bgr: bool = False) -> None:
+        """Store image ``index`` (uint8, shape (height, width, 3)); safe to call from several threads.
+
+        ``bgr``: the image's channels are in B, G, R order (they are stored R, G, B).
+        """
         if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
             expected = (self.height, self.width, 3)
             raise ValueError(f"image must be uint8 of shape {expected}, got {image.dtype} {image.shape}")
         if not 0 <= index < self.count:
             raise ValueError(f"index must be in [0, {self.count}), got {index}")
         channels = cv2.split(np.ascontiguousarray(image))  # three (H, W) planes
+        if bgr:
+            channels = channels[::-1]
         for b, (r0, r1) in enumerate(self.bands):
             pieces = [memoryview(c[r0:r1].reshape(-1)) for c in channels]
             size = 3 * pieces[0].nbytes

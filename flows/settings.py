@@ -73,6 +73,9 @@ class CaptureSpec(BaseModel):
         the LEDs to shoot.
     dark : bool
         Also shoot a dark frame.
+    frame_timeout_s : float, optional
+        Real dome: how long to wait for the camera's file after a shot before shooting again
+        (default: the sequencer's).
     object_name, operator : str
         Recorded in session.json.
     """
@@ -88,6 +91,7 @@ class CaptureSpec(BaseModel):
     hot_folder: str | None = None
     profile: str | None = None
     dark: bool = False
+    frame_timeout_s: float | None = Field(None, gt=0)
     object_name: str = ""
     operator: str = ""
 

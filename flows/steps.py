@@ -41,6 +41,7 @@ from calib.profile import add_profile_version, profile_from_calibration, read_pr
 from calib.report import calibration_document, contact_sheet_png
 from dome.capture import SimulationConfig, capture, resume_session, simulate_capture, start_session
 from dome.develop import develop_session
+from dome.sequencer import CaptureSettings
 from dome.errors import CaptureError, SessionError
 from dome.session import load_session
 from encode.bundle import read_bundle
@@ -104,8 +105,10 @@ def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Prog
     else:
         profile = read_profile(spec.profile)
         leds = [int(i) for i in profile.leds]
+        timing = {} if spec.frame_timeout_s is None else {"frame_timeout_s": spec.frame_timeout_s}
         folder = start_session(
             captures, leds=leds, port=spec.port, hot_folder=spec.hot_folder, dark=spec.dark,
+            settings=CaptureSettings(**timing),
             profile={"id": Path(spec.profile).stem, "path": str(Path(spec.profile).resolve()),
                      "version": profile.version},
             object_name=spec.object_name, operator=spec.operator, session_id=session_id,

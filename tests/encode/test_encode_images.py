@@ -169,3 +169,12 @@ def test_match_errors(tmp_path, files, names, vectors, message):
     touch(tmp_path / "in", *files)
     with pytest.raises(InputError, match=message):
         match_images(tmp_path / "in", names, vectors, source="dirs.lp")
+
+
+def test_bgr_order_for_the_stack(tmp_path, rgb8):
+    path = save(tmp_path / "a.png", rgb8)
+    np.testing.assert_array_equal(read_image_uint8(path, bgr=True), rgb8[..., ::-1])
+    rgba = save(tmp_path / "b.png", np.dstack([rgb8, np.full(rgb8.shape[:2], 7, np.uint8)]))
+    np.testing.assert_array_equal(read_image_uint8(rgba, bgr=True), rgb8[..., ::-1])
+    grey = save(tmp_path / "g.png", rgb8[..., 0])
+    np.testing.assert_array_equal(read_image_uint8(grey, bgr=True), np.repeat(rgb8[..., :1], 3, axis=2))
