@@ -7,8 +7,11 @@ database, as on a fresh machine):
 2. ``rtiflow demo``               — the capture_session flow on the ephemeral local API;
 3. ``rtiflow demo`` again in the same folder (``--warm``) — Prefect's database already there;
 
-and prints a table: time per step, the run (all steps), Prefect's start-up, the total, and
-Prefect's overhead on the run against the library steps alone.
+and prints a table: wall time per step, the run (the flow call, or the steps in order), the time
+spent inside the library calls during the flow (measured in each task around its step), hence
+Prefect's overhead on the run, Prefect's start-up and the total. The overhead is measured
+inside the same run because the machine's load drifts between runs: compare the library-only
+column for scale, not for the overhead.
 
 Usage::
 
@@ -48,22 +51,29 @@ def run_demo(folder: Path, name: str, options: list[str], *, prefect: bool) -> d
 
 
 def table(rows: list[tuple[str, dict]]) -> str:
-    header = f"{'':<22}" + "".join(f"{label:>16}" for label, _ in rows)
+    header = f"{'':<34}" + "".join(f"{label:>18}" for label, _ in rows)
     lines = [header, "-" * len(header)]
 
     def line(name: str, values: list) -> None:
-        lines.append(f"{name:<22}" + "".join(f"{v:>16}" for v in values))
+        lines.append(f"{name:<34}" + "".join(f"{v:>18}" for v in values))
+
+    def seconds(value) -> str:
+        return "-" if value is None else f"{value:.2f} s"
 
     for step in STEPS:
-        line(step, [f"{doc['summary']['timings'].get(step, float('nan')):.2f} s" for _, doc in rows])
-    line("steps, summed", [f"{sum(doc['summary']['timings'].values()):.2f} s" for _, doc in rows])
-    line("run (flow or steps)", [f"{doc['run_s']:.2f} s" for _, doc in rows])
-    line("Prefect start-up", [("-" if doc["prefect_startup_s"] is None else f"{doc['prefect_startup_s']:.2f} s")
-                              for _, doc in rows])
-    line("total (in process)", [f"{doc['total_s']:.2f} s" for _, doc in rows])
-    line("wall (with imports)", [f"{doc['wall_s']:.2f} s" for _, doc in rows])
-    base = rows[0][1]["run_s"]
-    line("run overhead vs lib", ["-"] + [f"{100 * (doc['run_s'] - base) / base:+.1f} %" for _, doc in rows[1:]])
+        line(f"{step} (wall)", [seconds(doc["summary"]["timings"].get(step)) for _, doc in rows])
+    line("run: flow call / steps in order", [seconds(doc["run_s"]) for _, doc in rows])
+    inside = [sum(doc["summary"].get("library_s", {}).values()) if doc["mode"] == "prefect"
+              else doc["run_s"] for _, doc in rows]
+    line("  of which inside library calls", [seconds(v) for v in inside])
+    overhead = [doc["run_s"] - v for (_, doc), v in zip(rows, inside)]
+    line("  Prefect overhead in the run", ["-" if doc["mode"] != "prefect" else seconds(o)
+                                           for (_, doc), o in zip(rows, overhead)])
+    line("  overhead / library time", ["-" if doc["mode"] != "prefect" else f"{100 * o / v:.1f} %"
+                                       for (_, doc), o, v in zip(rows, overhead, inside)])
+    line("Prefect start-up", [seconds(doc["prefect_startup_s"]) for _, doc in rows])
+    line("total (command, in process)", [seconds(doc["total_s"]) for _, doc in rows])
+    line("wall (with interpreter start)", [seconds(doc["wall_s"]) for _, doc in rows])
     return "\n".join(lines)
 
 

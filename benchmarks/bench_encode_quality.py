@@ -59,6 +59,24 @@ VARIANTS = [
 ]
 
 
+NOTES = [
+    "## Reading it",
+    "",
+    "- RBF: sigma is cross-validated (leave-one-light-out, mean PSNR over lights) after the fit and",
+    "  lands at 0.19–0.22 on these stacks (40–60 fit lights); relight's fixed 0.125 reproduces the",
+    "  reference (≈26.7 held-out / 36.8 in-sample) and RelightLab's 0.125·100/N is wider still and",
+    "  worse. OpenLIME ignores sigma (adaptive kernel): the same rbf 18 bundle scores lower there.",
+    "- BILINEAR: prior width and Tikhonov weight are cross-validated the same way; the grid side",
+    "  stays 8 (relight's default). A 10×10 grid adds ~0.7 dB PSNR at the same size but lowers SSIM.",
+    "- YCC: the bilinear base beats the rbf base at held-out lights, so `ycc` is bilinear/mycc. The",
+    "  default layout is NY = NC (viewer-safe); (10,4) is better but OpenLIME mis-renders it.",
+    "- PTM/LPTM/HSH: a ridge on the non-constant terms is chosen by exact leave-one-light-out; it",
+    "  is 0–0.02 (0 is relight's plain least squares) on the domes and 0.05–0.2 on the hand-held item 3,",
+    "  which gains most (HSH +2 dB held-out there).",
+    "",
+]
+
+
 def load(item: int):
     folder = DATASETS / "realrti" / f"item{item}"
     light_file = read_lp(folder / "dirs.lp")
@@ -147,6 +165,7 @@ def main(argv=None) -> int:
         "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |",
         *details,
         "",
+        *NOTES,
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(text))

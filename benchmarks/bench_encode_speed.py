@@ -7,7 +7,7 @@ processes run, so each has its own peak RSS (``ru_maxrss`` from ``wait4``):
 - ``decode``: decode the 48 JPEGs with the encoder's reader (OpenCV, no colour conversion) on
   ``--workers`` threads and drop them
   (the floor: no encoder can be faster than decoding its input once);
-- ``encode rbf18`` and ``encode bilinear18``: the whole ``encode_folder_to`` (decode into the pixel
+- ``encode rbf18`` and ``encode bilinear18``: ``encode_images`` + ``write_bundle`` (decode into the pixel
   stack, fit, project, quantise, write the plane JPEGs), with the time of each stage.
 
 Run ``python benchmarks/bench_encode_speed.py [--big]``; it writes
@@ -31,6 +31,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 NLIGHTS = 48
+
+NOTES = [
+    "Where it goes. *decode+stack*: every image decoded once (the floor) and written into the",
+    "disk-backed band stack (page-cache writes, 2.4 GB at 4096²). *fit+project*: the fit on a",
+    "32 MB pixel sample (size-independent, ~0.5–1 s) plus the projection, one float32 matrix",
+    "product of (pixels × 3·48) by (3·48 × 18) per band: 87 GFLOP at 4096², the bulk of the",
+    "stage. *write JPEGs*: `encode.bundle.write_bundle`, six q95 4:4:4 planes written one after",
+    "another. Peak RSS is the uint8 planes (19 / 75 / 302 MB for 18 planes) plus one decoded",
+    "image per worker plus the writer's per-plane copies; the stack itself never counts (it is",
+    "read and written with pread/pwrite, not mapped).",
+    "",
+]
 
 
 def dome(n: int):
@@ -188,6 +200,7 @@ def main(argv=None) -> int:
         "",
         *lines,
         "",
+        *NOTES,
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(text))

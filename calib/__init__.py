@@ -9,7 +9,7 @@ y image top, z toward the camera).
 
 from calib.calibrate import Calibration, as_grey, calibrate, patch_gains
 from calib.combine import average_directions, intersect_rays
-from calib.direction import Camera, SphereGeometry, fit_cone, highlight_direction, sphere_geometry
+from calib.direction import Camera, SphereGeometry, fit_cone, highlight_direction, sphere_geometry, upward_mask
 from calib.dome import DomeFile, format_dome, parse_dome, read_dome, spherical_positions, write_dome
 from calib.errors import (
     CalibrationError,
@@ -84,6 +84,7 @@ __all__ = [
     "refine_sphere",
     "spherical_positions",
     "sphere_geometry",
+    "upward_mask",
     "write_dome",
     "write_lp",
 ]

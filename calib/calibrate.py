@@ -33,7 +33,7 @@ import numpy as np
 
 from calib import _cv
 from calib.combine import average_directions, intersect_rays
-from calib.direction import Camera, SphereGeometry, highlight_direction, sphere_geometry
+from calib.direction import Camera, SphereGeometry, highlight_direction, sphere_geometry, upward_mask
 from calib.errors import CalibrationError, SphereNotFoundError, TooFewLightsError
 from calib.geometry import CurveFit
 from calib.highlight import FailedHighlight, Highlight, find_highlight
@@ -400,8 +400,9 @@ def calibrate(
     thumbs = [[None] * n_s for _ in range(count)]
     for s, (sphere, geometry, median, stack, (r0, c0, _, _)) in enumerate(zip(final, geometries, medians, stacks, kept_boxes)):
         local = sphere.shifted(-r0, -c0)
+        upward = upward_mask(geometry, stack.shape[1:], (r0, c0), camera, image_shape)
         for i in range(count):
-            found = find_highlight(stack[i], local, median=median, max_radius=max_radius)
+            found = find_highlight(stack[i], local, median=median, max_radius=max_radius, upward=upward)
             thumbs[i][s] = _thumbnail(stack[i], (r0, c0))
             if found:
                 position = (found.position[0] + r0, found.position[1] + c0)

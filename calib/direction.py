@@ -186,3 +186,39 @@ def highlight_direction(geometry: SphereGeometry, position_rc, camera: Camera, s
     view = -ray
     light = 2.0 * float(normal @ view) * normal - view
     return light / np.linalg.norm(light), point
+
+
+def upward_mask(geometry: SphereGeometry, shape_crop, origin, camera: Camera, shape, *, min_elevation_deg: float = 0.0):
+    """Which pixels of a crop mirror directions above the object plane (a light can be there).
+
+    Parameters
+    ----------
+    geometry : SphereGeometry
+    shape_crop : (h, w)
+        The crop's size; ``origin`` is its ``(row, col)`` in the image of size ``shape``.
+    min_elevation_deg : float
+        The mirrored direction must rise at least this much above the plane.
+
+    Returns
+    -------
+    ndarray of bool, shape (h, w)
+        False off the sphere and where the mirror sees the table.
+    """
+    rows, cols = np.mgrid[0 : shape_crop[0], 0 : shape_crop[1]]
+    plane = to_plane(np.stack([rows + origin[0], cols + origin[1]], axis=-1).astype(np.float64), shape)
+    center, radius = geometry.center, geometry.radius
+    if camera.orthographic:
+        start = np.concatenate([plane, np.full(plane.shape[:-1] + (1,), center[2] + 2 * radius)], axis=-1)
+        ray = np.broadcast_to([0.0, 0.0, -1.0], start.shape)
+    else:
+        start = np.broadcast_to(camera.origin(), plane.shape[:-1] + (3,))
+        ray = np.concatenate([plane, np.zeros(plane.shape[:-1] + (1,))], axis=-1) - camera.origin()
+        ray = ray / np.linalg.norm(ray, axis=-1, keepdims=True)
+    oc = start - center
+    b = np.sum(ray * oc, axis=-1)
+    disc = b * b - (np.sum(oc * oc, axis=-1) - radius * radius)
+    hit = disc >= 0
+    point = start + (-b - np.sqrt(np.clip(disc, 0, None)))[..., None] * ray
+    normal = (point - center) / radius
+    light = 2.0 * np.sum(normal * -ray, axis=-1)[..., None] * normal + ray
+    return hit & (light[..., 2] > np.sin(np.radians(min_elevation_deg)))

@@ -86,6 +86,7 @@ def find_highlight(
     max_radius: float = 0.92,
     min_contrast: float = 0.05,
     saturation: float = 0.98,
+    upward=None,
 ) -> Highlight | FailedHighlight:
     """Find the light's highlight on one sphere in one frame.
 
@@ -103,6 +104,10 @@ def find_highlight(
         A spot must rise this much above its background (in units of full scale).
     saturation : float
         Values at or above this are clipped.
+    upward : ndarray of bool, shape (H, W), optional
+        Where the sphere mirrors the space above the object plane (see
+        :func:`calib.direction.upward_mask`); a spot mostly outside it mirrors the table (a bright
+        patch of table under a near, low light), not a light, and is rejected.
 
     Returns
     -------
@@ -143,6 +148,12 @@ def find_highlight(
     on_disc = np.array([disc[p] for p in peaks_at])
     if not on_disc.any():
         return FailedHighlight("the only bright spots are on the sphere's rim")
+    if upward is not None:
+        up = np.asarray(ndimage.sum(np.clip(inside - level, 0, None) * upward, labels, index))
+        mirrors_light = up >= 0.5 * masses
+        if not (on_disc & mirrors_light).any():
+            return FailedHighlight("the only bright spots mirror the table below the horizon, not a light")
+        on_disc = on_disc & mirrors_light
     order = np.argsort(np.where(on_disc, masses, -1.0))[::-1]
     best = order[0]
     if areas[best] > 0.2 * np.pi * radius**2:

@@ -62,7 +62,7 @@ PRIOR_FACTORS = (0.5, 0.6, 0.72, 0.85, 1.0, 1.2, 1.45, 1.75)
 REGULARISATIONS = (0.01, 0.03, 0.1, 0.3, 1.0)
 #: Ridge weights scanned for PTM/LPTM/HSH (relative to the mean diagonal of AᵀA; 0 is relight's
 #: plain least squares).
-RIDGES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+RIDGES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 
 
 @dataclass(frozen=True)

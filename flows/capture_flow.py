@@ -14,6 +14,7 @@ crash of the run switches the dome off (``on_failure`` / ``on_crashed`` hooks). 
 again with the same ``session_id`` resumes the capture at its first missing LED.
 """
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -27,9 +28,9 @@ from dome.errors import CaptureError  # noqa: E402
 from flows import tasks  # noqa: E402
 from flows.artifacts import create_run_artifacts  # noqa: E402
 from flows.operator import ask_operator  # noqa: E402
-from flows.summary import describe_session, summary_markdown  # noqa: E402
 from flows.safety import dome_lock, switch_dome_off  # noqa: E402
 from flows.settings import CaptureSpec, PipelineSettings, new_session_id  # noqa: E402
+from flows.summary import describe_session, summary_markdown  # noqa: E402
 
 __all__ = ["capture_session", "lights_future", "session_folder"]
 
@@ -44,17 +45,13 @@ class _Clock:
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
 
+    @contextlib.contextmanager
     def step(self, name: str):
-        clock = self
-
-        class _Timer:
-            def __enter__(self):
-                self.start = time.perf_counter()
-
-            def __exit__(self, *exc):
-                clock.times[name] = time.perf_counter() - self.start
-
-        return _Timer()
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.times[name] = time.perf_counter() - started
 
 
 def lights_future(session, settings: PipelineSettings, *, wait_for=None):
@@ -130,6 +127,7 @@ def capture_session(
         tasks.record_task(session, settings, site, published)
     summary = describe_session(session, bundle=bundle, quality=quality, published=published,
                                site=site, timings=clock.times, settings=settings)
+    summary["library_s"] = {k: round(v, 3) for k, v in tasks.library_seconds(current_run.id).items()}
     create_run_artifacts(session_id, quality_path=quality, page=published["page"], site_dir=site,
                          summary_markdown=summary_markdown(summary))
     return summary

@@ -76,9 +76,9 @@ def settings_from(args: argparse.Namespace, **overrides):
         return PipelineSettings(**values)
     except ValidationError as exc:
         first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ())) or "settings"
-        option = f"--{where.replace('_', '-')}" if where != "settings" else "options"
-        raise ValueError(f"{option}: {first.get('msg')}") from None
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        message = str(first.get("msg", "")).removeprefix("Value error, ")
+        raise ValueError(f"--{where.replace('_', '-')}: {message}" if where else message) from None
 
 
 def runner_choice(args: argparse.Namespace) -> RunnerChoice:

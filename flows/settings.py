@@ -19,12 +19,13 @@ Value error, lights='profile' needs a profile path
 
 from __future__ import annotations
 
+import re
 import time
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["CaptureSpec", "PipelineSettings", "new_session_id", "parse_size"]
+__all__ = ["CaptureSpec", "PipelineSettings", "check_session_id", "new_session_id", "parse_size"]
 
 METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
 
@@ -33,6 +34,19 @@ def new_session_id(prefix: str = "") -> str:
     """A session id from the clock: ``[prefix-]YYYYMMDD-HHMMSS``."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return f"{prefix}-{stamp}" if prefix else stamp
+
+
+def check_session_id(text: str) -> str:
+    """Return ``text`` if it can name a session folder (and a site object), else raise ValueError.
+
+    Examples
+    --------
+    >>> check_session_id("coin-17")
+    'coin-17'
+    """
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", str(text)):
+        raise ValueError(f"session id must be letters, digits, '.', '_' or '-' (at most 100), got {text!r}")
+    return text
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -97,6 +111,11 @@ class CaptureSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> CaptureSpec:
+        from dome.capture import ALL_FAULTS
+
+        unknown = sorted(set(self.faults) - set(ALL_FAULTS))
+        if unknown:
+            raise ValueError(f"faults must be among {', '.join(ALL_FAULTS)}; got {', '.join(unknown)}")
         if not self.simulate:
             missing = [n for n in ("port", "hot_folder", "profile") if not getattr(self, n)]
             if missing:
@@ -152,6 +171,10 @@ class PipelineSettings(BaseModel):
     def _check(self) -> PipelineSettings:
         if self.lights == "profile" and not self.profile:
             raise ValueError("lights='profile' needs a profile path")
+        from encode.encoder import check_options
+
+        check_options(method=self.method, planes=self.planes, quality=self.quality,
+                      holdout=self.holdout, workers=self.encode_workers)
         return self
 
     def encode_options(self) -> dict:

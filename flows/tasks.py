@@ -14,6 +14,7 @@ in this process report ``(step, done, total)`` to it (tasks on Dask workers repo
 """
 
 import threading
+import time
 from collections.abc import Callable
 
 from flows.runtime import configure
@@ -33,6 +34,7 @@ __all__ = [
     "develop_task",
     "encode_task",
     "evaluate_task",
+    "library_seconds",
     "profile_lights_task",
     "profile_task",
     "publish_task",
@@ -52,6 +54,31 @@ def set_progress_sink(sink: ProgressSink | None) -> ProgressSink | None:
     return old
 
 
+_LIBRARY_S: dict[str, dict[str, float]] = {}
+
+
+def library_seconds(flow_run_id) -> dict[str, float]:
+    """Seconds spent inside the library steps by the tasks of a flow run, per step.
+
+    Measured around the step call inside each task, in this process (tasks that ran on Dask
+    workers are not counted): the flow's wall time minus these is Prefect's overhead.
+    """
+    return dict(_LIBRARY_S.get(str(flow_run_id), {}))
+
+
+def _timed(step: str, call):
+    from prefect.runtime import flow_run
+
+    started = time.perf_counter()
+    try:
+        return call()
+    finally:
+        spent = time.perf_counter() - started
+        with _SINK_LOCK:
+            times = _LIBRARY_S.setdefault(str(flow_run.id), {})
+            times[step] = times.get(step, 0.0) + spent
+
+
 def _progress(step: str) -> Callable[[int, int], None] | None:
     sink = _SINK[0]
     if sink is None:
@@ -65,26 +92,28 @@ _THIN = dict(cache_policy=NO_CACHE, persist_result=False)
 @task(name="capture", retries=2, retry_delay_seconds=1, retry_condition_fn=retry_transient, **_THIN)
 def capture_task(captures: str, capture: CaptureSpec, session_id: str) -> str:
     """Shoot (or resume) ``captures/session_id``; return the session folder."""
-    return str(steps.capture_step(captures, capture, session_id=session_id, progress=_progress("capture")))
+    return str(_timed("capture", lambda: steps.capture_step(
+        captures, capture, session_id=session_id, progress=_progress("capture"))))
 
 
 @task(name="develop", **_THIN)
 def develop_task(session_dir: str, workers: int = 2) -> str:
     """Develop the RAW frames; return the session folder."""
-    steps.develop_step(session_dir, workers=workers, progress=_progress("develop"))
+    _timed("develop", lambda: steps.develop_step(session_dir, workers=workers, progress=_progress("develop")))
     return str(session_dir)
 
 
 @task(name="calibrate", **_THIN)
 def calibrate_task(session_dir: str, spheres: list[tuple[float, float, float]] | None = None) -> str:
     """Light directions from the spheres (found, or given as (row, col, radius)); return ``lights.lp``."""
-    return str(steps.calibrate_step(session_dir, spheres=spheres, progress=_progress("calibrate")))
+    return str(_timed("lights", lambda: steps.calibrate_step(
+        session_dir, spheres=spheres, progress=_progress("calibrate"))))
 
 
 @task(name="profile-lights", **_THIN)
 def profile_lights_task(session_dir: str, profile: str, version: int | None = None) -> str:
     """Light directions from a dome profile; return ``lights.lp``."""
-    return str(steps.profile_lights_step(session_dir, profile, version=version))
+    return str(_timed("lights", lambda: steps.profile_lights_step(session_dir, profile, version=version)))
 
 
 @task(name="new-profile-version", **_THIN)
@@ -97,19 +126,20 @@ def profile_task(session_dir: str, profile: str, dome_diameter_mm: float | None 
 @task(name="encode", **_THIN)
 def encode_task(session_dir: str, settings: PipelineSettings) -> str:
     """Encode the developed frames; return the bundle folder."""
-    return str(steps.encode_step(session_dir, settings, progress=_progress("encode")))
+    return str(_timed("encode", lambda: steps.encode_step(session_dir, settings, progress=_progress("encode"))))
 
 
 @task(name="evaluate", **_THIN)
 def evaluate_task(session_dir: str, bundle_dir: str) -> str:
     """Measure the bundle against the frames; return ``quality.json``."""
-    return str(steps.evaluate_step(session_dir, bundle_dir, progress=_progress("evaluate")))
+    return str(_timed("evaluate", lambda: steps.evaluate_step(
+        session_dir, bundle_dir, progress=_progress("evaluate"))))
 
 
 @task(name="publish", **_THIN)
 def publish_task(session_dir: str, bundle_dir: str, site_dir: str, settings: PipelineSettings) -> dict:
     """Publish the bundle into the site; return what was published."""
-    return steps.publish_step(session_dir, bundle_dir, site_dir, settings)
+    return _timed("publish", lambda: steps.publish_step(session_dir, bundle_dir, site_dir, settings))
 
 
 @task(name="record", **_THIN)
@@ -120,6 +150,9 @@ def record_task(session_dir: str, settings: PipelineSettings, site_dir: str, pub
     ``fingerprint`` is the one computed before the work (``process_pending``); by default it
     is computed now.
     """
-    record = fp.make_record(session_dir, settings, site_dir=site_dir, published=published,
-                            fingerprint_hex=fingerprint)
-    return str(fp.write_record(session_dir, record))
+    def write() -> str:
+        record = fp.make_record(session_dir, settings, site_dir=site_dir, published=published,
+                                fingerprint_hex=fingerprint)
+        return str(fp.write_record(session_dir, record))
+
+    return _timed("publish", write)

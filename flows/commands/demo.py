@@ -72,24 +72,26 @@ def register(subparsers) -> None:
 
 
 def _inputs(args):
-    from flows.settings import CaptureSpec, PipelineSettings, parse_size
+    from pydantic import ValidationError
+
+    from flows.settings import CaptureSpec, PipelineSettings, check_session_id, parse_size
 
     size = parse_size(args.size)
+    if args.session_id is not None:
+        check_session_id(args.session_id)
     faults = [f.strip() for f in args.faults.split(",") if f.strip()]
-    if args.holdout is not None and args.holdout not in (0,) and args.holdout < 2:
+    if args.holdout is not None and args.holdout != 0 and args.holdout < 2:
         raise ValueError(f"--holdout must be 0 or at least 2, got {args.holdout}")
     try:
         spec = CaptureSpec(leds=args.leds, size=size, seed=args.seed, faults=faults,
                            object_name="simulated scene")
         settings = PipelineSettings(method=args.method, planes=args.planes,
                                     holdout=args.holdout or None)
-    except Exception as exc:  # pydantic's ValidationError: say which value is wrong, in one line
-        errors = getattr(exc, "errors", None)
-        if callable(errors):
-            first = errors()[0]
-            where = ".".join(str(p) for p in first.get("loc", ())) or "value"
-            raise ValueError(f"--{where.replace('_', '-')}: {first.get('msg')}") from None
-        raise
+    except ValidationError as exc:  # say which value is wrong, in one line
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        message = str(first.get("msg", "")).removeprefix("Value error, ")
+        raise ValueError(f"--{where.replace('_', '-')}: {message}" if where else message) from None
     return spec, settings
 
 

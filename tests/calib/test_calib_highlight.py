@@ -84,3 +84,17 @@ def test_bad_arguments():
         find_highlight(_spot(60, 60), SPHERE, max_radius=1.5)
     with pytest.raises(ValueError, match="2-D"):
         find_highlight(np.zeros((10, 10, 3)), SPHERE)
+
+
+def test_spots_that_mirror_the_table_are_not_lights():
+    from calib.direction import Camera, sphere_geometry, upward_mask
+
+    geometry = sphere_geometry(SPHERE, Camera(), (120, 120))
+    upward = upward_mask(geometry, (120, 120), (0, 0), Camera(), (120, 120))
+    # orthographic: the mirror sees above the plane inside 1/sqrt(2) of the radius
+    assert upward[60, 60 + 30] and not upward[60, 60 + 33] and not upward[0, 0]
+    table = _spot(60.0, 60.0 + 36.0, peak=0.9, width=3.0)  # a bright patch of table, near the horizon
+    found = find_highlight(table + _spot(50.0, 55.0, peak=0.5, floor=0.0), SPHERE, upward=upward)
+    assert found.position == pytest.approx((50.0, 55.0), abs=0.05)
+    alone = find_highlight(table, SPHERE, upward=upward)
+    assert not alone and "table" in alone.reason

@@ -68,14 +68,14 @@ def test_dark_frames_are_named_in_the_error():
         find_spheres(frames)
 
 
-def test_sphere_cut_by_the_frame_is_not_reported_as_found():
-    scene = Scene(200, 150, (SphereSpec((75.0, 20.0), 40.0, "chrome"),))  # half outside, on the left
-    frames = [as_grey(render(scene, light)) for light in hemisphere_directions(10)]
-    try:
-        found = find_spheres(np.array(frames))
-    except SphereNotFoundError:
-        return
-    assert all(not s.inside_frame((150, 200)) for s in found)
+@pytest.mark.parametrize("col", [20.0, 35.0])
+def test_a_sphere_cut_by_the_frame_is_a_clear_error(col):
+    from calib import calibrate
+
+    scene = Scene(200, 150, (SphereSpec((75.0, col), 40.0, "chrome"),))
+    frames = [render(scene, light) for light in hemisphere_directions(10)]
+    with pytest.raises(SphereNotFoundError, match="cut by the frame"):
+        calibrate(frames)
 
 
 def test_sphere_helpers():

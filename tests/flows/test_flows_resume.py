@@ -19,7 +19,7 @@ from flows.settings import CaptureSpec, PipelineSettings
 
 pytestmark = pytest.mark.usefixtures("prefect_server")
 
-SPEC = CaptureSpec(leds=16, size=(160, 120), seed=7)
+SPEC = CaptureSpec(leds=16, size=(256, 192), seed=7)
 SETTINGS = PipelineSettings(method="ptm")
 
 SCRIPT = textwrap.dedent(
