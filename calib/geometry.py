@@ -105,8 +105,31 @@ def _robust_mask(residual, keep, threshold):
     return np.abs(residual) <= max(threshold * scale, 0.25)
 
 
-def fit_circle(points, *, outlier_sigma: float = 3.0, rounds: int = 4) -> CurveFit:
+def _ransac_circle(rows, cols, tolerance, trials=300, seed=0):
+    """The inliers of the circle through 3 points that most points agree with."""
+    rng = np.random.default_rng(seed)
+    best = np.ones(len(rows), bool)
+    best_count = 0
+    for _ in range(trials):
+        pick = rng.choice(len(rows), 3, replace=False)
+        try:
+            cr, cc, radius = _kasa(rows[pick], cols[pick])
+        except np.linalg.LinAlgError:
+            continue
+        if not np.isfinite(radius) or radius <= 0:
+            continue
+        inliers = np.abs(np.hypot(rows - cr, cols - cc) - radius) <= tolerance
+        if inliers.sum() > best_count:
+            best, best_count = inliers, int(inliers.sum())
+    return best
+
+
+def fit_circle(points, *, outlier_sigma: float = 3.0, rounds: int = 4, ransac: float | None = None) -> CurveFit:
     """Fit a circle to ``(row, col)`` points, dropping outliers beyond ``outlier_sigma`` MADs.
+
+    With ``ransac`` (a distance in pixels), the fit starts from the largest set of points
+    within that distance of a circle through three of them, so that many outliers (edges of
+    other things) cannot drag it.
 
     Raises
     ------
@@ -116,7 +139,9 @@ def fit_circle(points, *, outlier_sigma: float = 3.0, rounds: int = 4) -> CurveF
     points = _check_points(points, 3)
     rows, cols = points[:, 0], points[:, 1]
     keep = np.ones(len(points), bool)
-    cr, cc, radius = _kasa(rows, cols)
+    if ransac is not None and len(points) > 10:
+        keep = _ransac_circle(rows, cols, ransac)
+    cr, cc, radius = _kasa(rows[keep], cols[keep])
     for _ in range(rounds):
         cr, cc, radius = _circle_gauss_newton(rows[keep], cols[keep], cr, cc, radius)
         residual = np.hypot(rows - cr, cols - cc) - radius

@@ -219,7 +219,8 @@ def refine_sphere(image, center, radius, *, ellipse: CurveFit | None = None, sou
     if len(points) < 8:
         raise SphereNotFoundError(f"no silhouette edge found around ({center[0]:.1f}, {center[1]:.1f}) r={radius:.1f}")
     # second pass: a narrower band around the fitted circle, or ellipse when it is one
-    circle = fit_circle(points)
+    circle = fit_circle(points, ransac=max(1.0, 0.02 * radius))
+    points = points[circle.inliers]
     center, guess = circle.center, circle.radius
     if len(points) >= 20:
         try:

@@ -115,6 +115,22 @@ def _ring_radius(image, center, r_min, r_max):
     return float(radii[peaks[-1]]) if peaks else None
 
 
+def _search_around(maximum, median, center, radius):
+    """Refits from guesses around a coarse circle (its centre can be a few pixels off when other
+    circular edges, such as the horizon mirrored by a chrome sphere, lie near the silhouette);
+    the trustworthy fit with the most silhouette points wins."""
+    best = None
+    step = 0.04 * radius
+    for dr in (-step, 0.0, step):
+        for dc in (-step, 0.0, step):
+            for scale in (0.97, 1.0, 1.03):
+                guess = (center[0] + dr, center[1] + dc)
+                fit = fit_silhouette(maximum, median, guess, radius * scale, search=0.06)
+                if fit is not None and (best is None or len(fit.edge_points) > len(best.edge_points)):
+                    best = fit
+    return best
+
+
 def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None) -> tuple[Sphere, ...]:
     """Find the calibration spheres in a stack: where small highlights move over a disc.
 
@@ -177,14 +193,17 @@ def find_spheres(frames, *, max_spheres: int = 4, min_frames: int | None = None)
         spread = max(3.0, float(np.percentile(np.hypot(*(pts - start).T), 95)))
         limit = min(6 * spread + 10, 0.5 * max(h, w))
         center = _vote_center(contrast, start, 1.05 * spread + 1, limit)
-        reach = float(np.max(np.hypot(*(pts - center).T)))
-        radius = _ring_radius(contrast, center, 1.08 * reach + 1, max(limit, 1.5 * reach + 4))
+        # most spots are highlights well inside the sphere; some may be bright table mirrored
+        # near its rim (near, low lights), so the search starts from most, not all, of them
+        distance = np.hypot(*(pts - center).T)
+        reach = float(np.percentile(distance, 60))
+        radius = _ring_radius(contrast, center, 1.05 * reach + 1, max(limit, 1.5 * float(distance.max()) + 4))
         if radius is None:
             continue
-        sphere = fit_silhouette(maximum, median, center, radius)
+        sphere = fit_silhouette(maximum, median, center, radius) or _search_around(maximum, median, center, radius)
         if sphere is None:
             continue
-        if np.max(np.hypot(*(pts - np.asarray(sphere.center)).T)) > 0.97 * sphere.radius:
+        if np.mean(np.hypot(*(pts - np.asarray(sphere.center)).T) <= 0.97 * sphere.radius) < 0.8:
             continue
         found.append((len(np.unique(owners[members])), sphere))
     if not found:

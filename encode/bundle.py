@@ -32,13 +32,14 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 import secrets
 import shutil
 from pathlib import Path
 
 import cv2
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageFile
 
 from encode.bundle_info import PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
 from encode.errors import BundleError
@@ -61,6 +62,11 @@ __all__ = [
 def _save_jpeg(path: Path, rgb: np.ndarray, quality: int, *, keep_rgb: bool) -> None:
     # keep_rgb: store R, G, B as they are (Adobe transform 0) instead of converting to YCbCr;
     # subsampling=0: 4:4:4. No icc_profile and no exif are passed, so none are written.
+    # With optimize=True Pillow buffers the whole JPEG, sized 2·W·H for q ≥ 95: too small for a
+    # detailed 4:4:4 plane ("broken data stream"). Its buffer is at least MAXBLOCK, so raise
+    # that (only ever upwards, which keeps concurrent saves safe).
+    height, width = rgb.shape[:2]
+    ImageFile.MAXBLOCK = max(ImageFile.MAXBLOCK, 3 * width * height + 65536)
     Image.fromarray(np.ascontiguousarray(rgb)).save(
         path, format="JPEG", quality=int(quality), subsampling=0, optimize=True, keep_rgb=keep_rgb
     )
@@ -120,13 +126,20 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
     except OSError as exc:
         raise BundleError(f"{target}: cannot create the bundle folder: {exc}") from exc
     try:
-        for j in range(bundle.info.njpegs):
-            _save_jpeg(
-                temp / f"plane_{j}.jpg",
-                bundle.planes[..., 3 * j : 3 * j + 3],
-                bundle.info.quality,
-                keep_rgb=bundle.info.colorspace != "rgb",
-            )
+        # Pillow releases the GIL while it encodes: two planes at a time use both cores.
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            saves = [
+                pool.submit(
+                    _save_jpeg,
+                    temp / f"plane_{j}.jpg",
+                    bundle.planes[..., 3 * j : 3 * j + 3],
+                    bundle.info.quality,
+                    keep_rgb=bundle.info.colorspace != "rgb",
+                )
+                for j in range(bundle.info.njpegs)
+            ]
+            for save in saves:
+                save.result()
         (temp / "info.json").write_text(text, encoding="utf-8")
         if target.exists():
             old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"

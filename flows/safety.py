@@ -29,6 +29,7 @@ False
 from __future__ import annotations
 
 import contextlib
+import inspect
 import json
 import logging
 import os
@@ -71,6 +72,9 @@ def retry_transient(task: Any, task_run: Any, state: Any) -> bool:
     try:
         error = state.result(raise_on_failure=False)
     except Exception:  # noqa: BLE001 - a result that cannot be read is no transient error
+        error = getattr(state, "data", None)
+    if inspect.iscoroutine(error):  # called where an event loop runs: Prefect hands a coroutine
+        error.close()
         error = getattr(state, "data", None)
     return isinstance(error, TRANSIENT_ERRORS)
 

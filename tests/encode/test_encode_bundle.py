@@ -295,3 +295,16 @@ def test_reference_bundle_reads_when_datasets_are_present():
     assert info.basis.shape == (19, 116, 3)
     scratch = read_info(root / "lptm")
     assert scratch.colorspace == "lrgb" and scratch.scale[0] != 1.0
+
+
+def test_detailed_planes_are_written(tmp_path):
+    """Noise-like planes need a larger JPEG buffer than Pillow's default gives with optimize=True."""
+    case = builders.build("rbf", "mrgb", 9)
+    info = case.bundle.info
+    rng = np.random.default_rng(7)
+    info.width, info.height = 512, 512
+    planes = rng.integers(0, 256, (512, 512, 9), dtype=np.uint8)
+    out = write_bundle(tmp_path / "noisy", Bundle(info, planes))
+    back = read_bundle(out)
+    assert back.planes.shape == planes.shape
+    assert np.abs(back.planes.astype(int) - planes).mean() < 3.0
