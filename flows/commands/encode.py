@@ -28,6 +28,7 @@ from encode.bundle import read_info
 from encode.encoder import DEFAULT_PLANES, METHODS, check_options, encode_folder_to
 from encode.errors import InputError
 from encode.images import match_images
+from flows.inputs import find_lp
 from flows.progress import progress_bar
 
 #: Library option names and the flags that set them, for error messages.
@@ -100,19 +101,6 @@ def _flagged(message: str) -> str:
     if name and name.group(0) in FLAGS:
         return FLAGS[name.group(0)] + message[name.end() :]
     return message
-
-
-def find_lp(folder: Path) -> Path:
-    """Return the one ``.lp`` file of ``folder``; raise InputError naming the folder otherwise."""
-    if not folder.is_dir():
-        raise InputError(f"{folder}: input folder not found")
-    found = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".lp" and p.is_file())
-    if not found:
-        raise InputError(f"{folder}: no .lp light file in the input folder")
-    if len(found) > 1:
-        names = ", ".join(p.name for p in found)
-        raise InputError(f"{folder}: {len(found)} .lp files ({names}); pass --lp to choose one")
-    return found[0]
 
 
 def run(args) -> int:

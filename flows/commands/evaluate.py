@@ -32,6 +32,7 @@ from encode.images import match_images, read_image
 from encode.quality import evaluate_bundle
 from encode.render import RBF_KERNELS
 from encode.report import error_map, quality_table, write_quality_json, write_report
+from flows.inputs import find_lp
 from flows.progress import progress_bar
 
 
@@ -51,22 +52,12 @@ def register(subparsers) -> argparse.ArgumentParser:
                         help="every K-th light was held out of the fit (used when the bundle records none)")
     parser.add_argument("-o", "--output", type=Path, default=Path("."), metavar="REPORT_DIR",
                         help="folder for quality.json and quality.png")
+    parser.add_argument("--lp", type=Path, metavar="FILE",
+                        help="the light file (default: the one .lp in INPUT_DIR)")
     parser.add_argument("--kernel", choices=RBF_KERNELS, default="sigma",
                         help="RBF interpolation: relight's Gaussian with the bundle's sigma, or OpenLIME's adaptive one")
     parser.set_defaults(func=run)
     return parser
-
-
-def find_lp(folder: Path) -> Path:
-    """Return the one ``.lp`` file of ``folder``; raise InputError naming the folder otherwise."""
-    if not folder.is_dir():
-        raise InputError(f"{folder}: input folder not found")
-    found = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".lp" and p.is_file())
-    if not found:
-        raise InputError(f"{folder}: no .lp light file in the input folder")
-    if len(found) > 1:
-        raise InputError(f"{folder}: several .lp files ({', '.join(p.name for p in found)}); keep one")
-    return found[0]
 
 
 def recorded_holdout(extra: dict) -> list[int] | None:
@@ -90,7 +81,7 @@ def run(args) -> int:
     if args.holdout is not None and args.holdout < 2:
         raise EncodeError(f"--holdout {args.holdout}: must be an integer >= 2")
     bundle = read_bundle(args.bundle)
-    lp_path = find_lp(args.input_dir)
+    lp_path = args.lp if args.lp is not None else find_lp(args.input_dir)
     light_file = read_lp(lp_path)
     matched = match_images(args.input_dir, light_file.names, light_file.vectors, source=str(lp_path))
     if matched.note:
