@@ -2,7 +2,9 @@
 
 Scenarios: chrome and black glossy spheres beside the relief; directional lights with an
 orthographic camera; near point lights (on a 250 mm dome) with a perspective camera; each with
-sensor noise and JPEG q90 frames. Reports mean and max angular error of the .lp directions
+sensor noise and JPEG q90 frames (with a 24 mm lens the spheres are given as rough circles:
+their strongly elliptical chrome silhouette beside a brightly lit table is not found
+automatically). Reports mean and max angular error of the .lp directions
 (from the image centre), of each sphere's own direction, and the 3D position error as a
 percentage of the dome radius.
 
@@ -29,6 +31,7 @@ from dome.scene import (
     jpeg_roundtrip,
     quantize,
     render,
+    sphere_outline,
 )
 
 
@@ -37,7 +40,7 @@ def angles(a, b):
     return np.degrees(np.arccos(np.clip(cos, -1, 1)))
 
 
-def run(name, width, height, count, kind, lens, noise, jpeg):
+def run(name, width, height, count, kind, lens, noise, jpeg, given=False):
     scene = default_scene(width, height, pixel_size_mm=120.0 / width)
     if lens is not None and lens < 30:  # a wide lens pushes the spheres out of the frame: move them in
         r = 0.08 * height
@@ -53,8 +56,14 @@ def run(name, width, height, count, kind, lens, noise, jpeg):
             image = add_noise(image, noise, seed=i, shot=noise * 0.02)
         frames.append(quantize(jpeg_roundtrip(image, quality=90)) if jpeg else quantize(image, bits=16))
     model = Camera() if lens is None else Camera.from_lens(lens, 36.0, width)
+    spheres = None
+    if given:  # rough user circles (2 px off, radius 3 % large), as --sphere gives them
+        spheres = []
+        for spec in scene.spheres:
+            outline = sphere_outline(scene, spec, camera)
+            spheres.append((outline.center[0] + 2, outline.center[1] - 2, 1.03 * np.sqrt(outline.axes[0] * outline.axes[1])))
     start = time.perf_counter()
-    cal = calibrate(frames, camera=model, pixel_size_mm=scene.pixel_size_mm)
+    cal = calibrate(frames, spheres=spheres, camera=model, pixel_size_mm=scene.pixel_size_mm)
     elapsed = time.perf_counter() - start
     error = angles(cal.directions, lights)
     row = {"scenario": name, "valid": f"{int(cal.valid.sum())}/{count}", "mean_deg": np.nanmean(error), "max_deg": np.nanmax(error)}
@@ -82,11 +91,11 @@ def main() -> None:
         ("directional, orthographic, noise + JPEG q90", "directional", None, 0.004, True),
         ("near lights, perspective 35 mm, clean 16-bit", "point", 35.0, 0.0, False),
         ("near lights, perspective 35 mm, noise + JPEG q90", "point", 35.0, 0.004, True),
-        ("near lights, perspective 24 mm, noise + JPEG q90", "point", 24.0, 0.004, True),
+        ("near lights, perspective 24 mm, noise + JPEG q90, spheres given roughly", "point", 24.0, 0.004, True),
     ]
     print(f"{w}x{h} px, {n} lights; this machine")
     for name, kind, lens, noise, jpeg in scenarios:
-        row = run(name, w, h, n, kind, lens, noise, jpeg)
+        row = run(name, w, h, n, kind, lens, noise, jpeg, given="given" in name)
         text = ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items() if k != "scenario")
         print(f"- {name}: {text}")
 

@@ -305,6 +305,11 @@ def calibrate(
         raise CalibrationError("no frames to calibrate")
     if min_lights < 1:
         raise ValueError(f"min_lights must be at least 1, not {min_lights}")
+    for label, value in (("pixel_size_mm", pixel_size_mm), ("dome_radius_mm", dome_radius_mm)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{label} must be a positive number, not {value}")
+    if dome_radius_mm is not None and pixel_size_mm is None:
+        raise ValueError("dome_radius_mm needs pixel_size_mm (to place the dome in image units)")
     names = tuple(names) if names is not None else tuple(f"frame-{i:03d}" for i in range(count))
     if len(names) != count:
         raise ValueError(f"names ({len(names)}) and frames ({count}) must have the same length")

@@ -32,6 +32,8 @@ from calib.geometry import CurveFit, ellipse_distance, fit_circle, fit_ellipse
 _INNER_LEVEL = 1.5
 _OUTER_LEVEL = 1.5
 _MAX_RAMP = 0.05
+#: An edge counts as the silhouette when at least this fraction of the profile's steepest step.
+_OUTERMOST = 0.08
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,15 @@ def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 
     width = deriv.shape[1]
     reach = max(2, int(round(_OUTER_LEVEL / step)))
     near = max(1, int(round(_INNER_LEVEL / step)))
-    index = np.clip(deriv.argmax(axis=1), reach, width - 1 - reach)
+    # the outermost clear step: the silhouette is the sphere's outer edge, and a stronger edge
+    # inside it (a chrome sphere's mirrored horizon) must not be taken for it
+    peak = deriv.max(axis=1, keepdims=True)
+    noise = 1.4826 * np.median(np.abs(deriv - np.median(deriv)))
+    steps = (deriv >= np.roll(deriv, 1, axis=1)) & (deriv >= np.roll(deriv, -1, axis=1))
+    steps &= (deriv >= np.maximum(_OUTERMOST * peak, 4 * noise)) & (deriv > 0)
+    steps[:, :reach] = steps[:, -reach:] = False
+    outermost = np.where(steps.any(axis=1), width - 1 - np.argmax(steps[:, ::-1], axis=1), deriv.argmax(axis=1))
+    index = np.clip(outermost, reach, width - 1 - reach)
     k = np.arange(count)
     strength = deriv[k, index] / step
     # the edge is where the profile crosses halfway between its levels: outside, 1.5 px out;

@@ -234,6 +234,18 @@ class SimulatedCamera:
             dn = dn + rng.standard_normal(dn.shape) * sigma
         return np.clip(np.rint(dn + self.black), 0, self.white).astype(np.uint16)
 
+    def measure_render_s(self) -> float:
+        """Render and encode one frame now (one LED lit); return how many seconds it took.
+
+        The time the camera itself needs per frame, on this machine: a capture's frame timeout
+        must leave room for it (shots queue up behind a frame being rendered).
+        """
+        self.radiance({})  # the ambient image, made once
+        start = time.perf_counter()
+        raw = self.render_raw({min(self.leds): 255})
+        encode_dng(raw, black=self.black, white=self.white, neutral=self.neutral)
+        return time.perf_counter() - start
+
     def ground_truth(self) -> dict:
         """Return what a calibration should find: image size, dome radius, LEDs, spheres."""
         sc = self.scene

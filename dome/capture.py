@@ -23,12 +23,12 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from dome.camera import CAMERA_FAULTS, SimulatedCamera, simulated_leds
+from dome.camera import CAMERA_FAULTS, SimulatedCamera, simulated_leds, simulated_scene
 from dome.driver import Dome
 from dome.errors import SessionError
 from dome.hotfolder import HotFolder
 from dome.sequencer import CaptureResult, CaptureSequencer, CaptureSettings
-from dome.session import load_session, new_session
+from dome.session import load_session, new_session, update_session
 from dome.simulator import DOME_FAULTS, Simulator
 
 __all__ = ["ALL_FAULTS", "SimulationConfig", "capture", "resume_session", "simulate_capture",
@@ -65,10 +65,23 @@ class SimulationConfig:
     reply_timeout_s: float = 0.25
     settle_s: float = 0.06
 
-    def capture_settings(self, **overrides) -> CaptureSettings:
-        """Return sequencer settings matched to these timings."""
-        base = dict(pulse_ms=20, frame_timeout_s=0.7, drain_s=1.6, watchdog_ms=2000,
-                    keepalive_s=0.4, reconnect_timeout_s=5.0, max_shots=6)
+    def capture_settings(self, render_s: float = 0.0, **overrides) -> CaptureSettings:
+        """Return sequencer settings matched to these timings.
+
+        ``render_s`` is the simulated camera's own time per frame on this machine
+        (:meth:`~dome.camera.SimulatedCamera.measure_render_s`): the frame timeout and the
+        drain leave room for twice that on top of the camera's delay.
+
+        Examples
+        --------
+        >>> SimulationConfig().capture_settings(render_s=1.0).frame_timeout_s
+        2.7
+        """
+        if render_s < 0:
+            raise ValueError(f"render_s must be >= 0, got {render_s}")
+        spare = round(2.0 * render_s + max(0.0, self.camera_delay_s[1] - 0.12), 3)
+        base = dict(pulse_ms=20, frame_timeout_s=round(0.7 + spare, 3),
+                    drain_s=round(1.6 + spare, 3), watchdog_ms=2000, keepalive_s=0.4, reconnect_timeout_s=5.0, max_shots=6)
         return CaptureSettings(**{**base, **overrides})
 
 
@@ -154,7 +167,8 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
         rates, dark = sim.get("rates"), data["dark"]
         config = SimulationConfig(**{k: (tuple(v) if isinstance(v, list) else v)
                                      for k, v in sim.get("config", {}).items()})
-        settings = CaptureSettings.from_json(data["settings"].get("capture", {}))
+        recorded = data["settings"].get("capture")
+        settings = CaptureSettings.from_json(recorded) if recorded else None
         run_seed = seed + 1000 * int(data.get("runs", 0))
     else:
         unknown = sorted(set(faults) - set(ALL_FAULTS))
@@ -163,22 +177,22 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
         if captures_dir is None:
             raise ValueError("captures_dir is required for a new session")
         config = config or SimulationConfig()
-        settings = settings or config.capture_settings(expected_size=tuple(size))
         folder = new_session(captures_dir, leds=list(range(1, leds + 1)), dark=dark,
                              session_id=session_id, object_name="simulated scene",
                              settings={"simulate": {"leds": leds, "size": list(size),
                                                     "faults": list(faults), "seed": seed,
                                                     "rates": dict(rates or {}),
                                                     "config": dataclasses.asdict(config)},
-                                       "capture": settings.to_json(),
-                                       "hot_folder": "hot"})
+                                       "capture": None, "hot_folder": "hot"})
         run_seed = seed
     if on_session is not None:
         on_session(folder)
     hot_dir = folder / "hot"
     hot_dir.mkdir(exist_ok=True)
     positions = simulated_leds(leds)
+    # the scene is the session's (its seed); only the sensor noise and the faults change per run
     camera = SimulatedCamera(hot_dir, leds=positions, size=size, seed=run_seed,
+                             scene=simulated_scene(*size, seed=seed),
                              faults=[f for f in faults if f in CAMERA_FAULTS], rates=rates,
                              delay_s=config.camera_delay_s, late_s=config.late_s)
     simulator = Simulator(leds=leds, faults=[f for f in faults if f in DOME_FAULTS], seed=seed,
@@ -186,6 +200,20 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
                           slow_s=config.slow_s, unplug_s=config.unplug_s)
     if not (folder / "simulator.json").exists():  # a resumed run has the same dome and scene
         camera.write_ground_truth(folder, dead_leds=list(simulator.dead_leds))
+    render_s = camera.measure_render_s()
+    record = session_dir is None or settings is None
+    if settings is None:  # a new session: timings that fit this camera on this machine
+        settings = config.capture_settings(render_s, expected_size=tuple(size))
+    elif session_dir is not None:  # recorded: never shorter than this machine's camera needs
+        need = config.capture_settings(render_s)
+        settings = dataclasses.replace(settings,
+                                       frame_timeout_s=max(settings.frame_timeout_s,
+                                                           need.frame_timeout_s),
+                                       drain_s=max(settings.drain_s, need.drain_s))
+    if record:
+        recorded = {**load_session(folder)["settings"], "capture": settings.to_json(),
+                    "render_s": round(render_s, 3)}
+        update_session(folder, settings=recorded)
     with camera, simulator as path:
         with Dome.open(path, timeout=config.reply_timeout_s, ready_timeout=5.0) as dome:
             sequencer = CaptureSequencer(dome, HotFolder(hot_dir, settle_s=config.settle_s),

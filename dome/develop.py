@@ -41,8 +41,8 @@ from dome.errors import DevelopError, SessionError
 from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES
 from dome.session import RAW_DIR, load_session, update_session
 
-__all__ = ["DevelopResult", "RECIPE", "develop_frame", "develop_session", "flat_gain",
-           "srgb_encode"]
+__all__ = ["DevelopResult", "RECIPE", "develop_frame", "develop_frames", "develop_session",
+           "flat_gain", "srgb_encode", "stack_white_balance"]
 
 #: The stack-consistent rawpy postprocess settings (white balance is added per stack).
 RECIPE = dict(gamma=(1, 1), no_auto_bright=True, adjust_maximum_thr=0.0, output_bps=16,
@@ -160,13 +160,32 @@ def develop_frame(path, *, wb=None, dark_path=None, output_color: str = "raw",
 def _develop_raw(path: Path, wb, dark_path, output_color: str) -> tuple[np.ndarray, int]:
     import rawpy
 
+    # LibRaw reads lazily: a truncated file fails on the first pixel access, not on open, and
+    # its errors (LibRawIOError(b'Input/output error')...) name no file
+    try:
+        return _develop_raw_unchecked(path, wb, dark_path, output_color)
+    except rawpy.LibRawError as exc:
+        detail = exc.args[0].decode("ascii", "replace") if exc.args and isinstance(
+            exc.args[0], bytes) else str(exc)
+        problem = "truncated or damaged" if isinstance(exc, rawpy.LibRawIOError) else "unreadable"
+        raise DevelopError(f"{path}: LibRaw could not develop it, the RAW data is {problem} "
+                           f"({type(exc).__name__}: {detail})") from None
+
+
+def _develop_raw_unchecked(path: Path, wb, dark_path, output_color: str) -> tuple[np.ndarray, int]:
+    import rawpy
+
     with _read_raw(path) as raw:
         white = raw.white_level
         visible = raw.raw_image_visible
         clipped = int(np.count_nonzero(visible >= white))
         if dark_path is not None:
             with _read_raw(Path(dark_path)) as dark_raw:
-                dark = dark_raw.raw_image_visible.astype(np.int32)
+                try:
+                    dark = dark_raw.raw_image_visible.astype(np.int32)
+                except rawpy.LibRawError as exc:
+                    raise DevelopError(f"{dark_path}: dark frame cannot be read "
+                                       f"({type(exc).__name__}: {exc})") from None
             if dark.shape != visible.shape:
                 raise DevelopError(f"{dark_path}: dark frame is {dark.shape}, {path} is "
                                    f"{visible.shape}")
@@ -178,10 +197,7 @@ def _develop_raw(path: Path, wb, dark_path, output_color: str) -> tuple[np.ndarr
             wb = list(raw.camera_whitebalance)
             wb[3] = wb[3] or wb[1]
         space = rawpy.ColorSpace.raw if output_color == "raw" else rawpy.ColorSpace.sRGB
-        try:
-            rgb = raw.postprocess(user_wb=[float(v) for v in wb], output_color=space, **RECIPE)
-        except rawpy.LibRawError as exc:
-            raise DevelopError(f"{path}: LibRaw could not develop it ({exc})") from None
+        rgb = raw.postprocess(user_wb=[float(v) for v in wb], output_color=space, **RECIPE)
     return rgb, clipped
 
 
@@ -257,6 +273,83 @@ def _write(path: Path, rgb: np.ndarray) -> None:
         raise DevelopError(f"could not write {path}")
 
 
+def stack_white_balance(session_dir) -> list[float] | None:
+    """Return the white balance a session's stack is developed with: its first frame's.
+
+    Every frame of a stack gets the same multipliers, so this is what workers developing parts
+    of the stack (:func:`develop_frames`) must all be given. None for a JPEG/TIFF capture.
+    """
+    frames, _ = _frames(Path(session_dir))
+    if not frames:
+        raise SessionError(f"{Path(session_dir) / RAW_DIR}: no led-NNN frames to develop")
+    first = frames[min(frames)]
+    return camera_white_balance(first) if first.suffix.lower() in RAW_SUFFIXES else None
+
+
+def develop_frames(session_dir, leds, *, out_dir, wb=None, flat=None, dark: bool = True,
+                   output_color: str = "raw", fmt: str = "png", previews: bool = True,
+                   workers: int = 1, progress: Callable[[int, int], None] | None = None
+                   ) -> dict[int, int]:
+    """Develop the frames of ``leds`` of a session into ``out_dir``; return LED → clipped.
+
+    The unit of work of :func:`develop_session`, public so that a stack can be spread over
+    processes or Dask workers: give each the same ``wb`` (:func:`stack_white_balance`) and
+    its own ``leds``; ``out_dir`` (created) gets ``led-NNN.png`` and ``previews/led-NNN.jpg``.
+    Files are written in place: point ``out_dir`` at a staging folder and rename it when
+    every part is done.
+
+    Parameters
+    ----------
+    session_dir : path
+        A capture session folder.
+    leds : sequence of int
+        LEDs whose ``raw/led-NNN.*`` to develop.
+    out_dir : path
+        Where the developed files go.
+    wb, flat, dark, output_color, fmt, previews, workers, progress
+        As in :func:`develop_session`; ``wb`` default :func:`stack_white_balance`.
+    """
+    folder = Path(session_dir)
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if fmt not in _FORMATS:
+        raise ValueError(f"fmt must be one of {sorted(_FORMATS)}, got {fmt!r}")
+    if output_color not in _COLOR_SPACES:
+        raise ValueError(f"output_color must be one of {_COLOR_SPACES}, got {output_color!r}")
+    if wb is not None and (len(wb) != 4 or min(wb) <= 0):
+        raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}")
+    all_frames, dark_path = _frames(folder)
+    leds = [int(i) for i in leds]
+    absent = [i for i in leds if i not in all_frames]
+    if absent:
+        raise SessionError(f"{folder / RAW_DIR}: no frame for LEDs {absent[:10]}")
+    frames = {i: all_frames[i] for i in leds}
+    dark_path = dark_path if dark else None
+    if wb is None:
+        wb = stack_white_balance(folder)
+    gains = _flat_gains(Path(flat), frames, wb=wb, output_color=output_color) if flat else {}
+    out = Path(out_dir)
+    (out / "previews").mkdir(parents=True, exist_ok=True)
+
+    def one(led: int) -> tuple[int, int]:
+        rgb, n = develop_frame(frames[led], wb=wb, dark_path=dark_path,
+                               output_color=output_color, gain=gains.get(led))
+        name = f"led-{led:03d}"
+        _write(out / f"{name}{_FORMATS[fmt]}", rgb)
+        if previews:
+            preview = (srgb_encode(rgb.astype(np.float32) / 65535.0) * 255 + 0.5).astype(np.uint8)
+            _write(out / "previews" / f"{name}.jpg", preview)
+        return led, n
+
+    clipped = {}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+        for done, (led, n) in enumerate(pool.map(one, leds), 1):
+            clipped[led] = n
+            if progress:
+                progress(done, len(leds))
+    return clipped
+
+
 def develop_session(session_dir, *, workers: int = 2, wb=None, flat=None, dark: bool = True,
                     output_color: str = "raw", fmt: str = "png", previews: bool = True,
                     progress: Callable[[int, int], None] | None = None) -> DevelopResult:
@@ -295,32 +388,15 @@ def develop_session(session_dir, *, workers: int = 2, wb=None, flat=None, dark: 
     if not frames:
         raise SessionError(f"{folder / RAW_DIR}: no led-NNN frames to develop")
     dark_path = dark_path if dark else None
-    first = frames[min(frames)]
-    if wb is None and first.suffix.lower() in RAW_SUFFIXES:
-        wb = camera_white_balance(first)
-    gains = _flat_gains(Path(flat), frames, wb=wb, output_color=output_color) if flat else {}
+    if wb is None:
+        wb = stack_white_balance(folder)
     out = folder / "developed"
     work = Path(tempfile.mkdtemp(prefix=".developed-", dir=folder))
-    (work / "previews").mkdir()
-    files, shots, clipped = {}, {}, {}
-    total = len(frames)
-
-    def one(led: int) -> tuple[int, int]:
-        rgb, n = develop_frame(frames[led], wb=wb, dark_path=dark_path,
-                               output_color=output_color, gain=gains.get(led))
-        name = f"led-{led:03d}"
-        _write(work / f"{name}{_FORMATS[fmt]}", rgb)
-        if previews:
-            preview = (srgb_encode(rgb.astype(np.float32) / 65535.0) * 255 + 0.5).astype(np.uint8)
-            _write(work / "previews" / f"{name}.jpg", preview)
-        return led, n
-
+    files, shots = {}, {}
     try:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
-            for done, (led, n) in enumerate(pool.map(one, sorted(frames)), 1):
-                clipped[led] = n
-                if progress:
-                    progress(done, total)
+        clipped = develop_frames(folder, sorted(frames), out_dir=work, wb=wb, flat=flat,
+                                 dark=dark, output_color=output_color, fmt=fmt,
+                                 previews=previews, workers=workers, progress=progress)
         old = folder / ".developed-old"
         if out.exists():
             os.replace(out, old)

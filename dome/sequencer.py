@@ -9,7 +9,11 @@ Invariants that make a lost reply, a reset, a pulled cable or a flaky camera har
 * The lit LED never changes while a shot of it may still be on its way. When a shot brings no
   file in ``frame_timeout_s`` the same LED is shot again, and any frame that then arrives —
   the late one or the new one — is a frame of that LED. After a reshoot the sequencer waits
-  (``drain_s``) for the stragglers before it moves on; they are journaled as extras.
+  for the stragglers until the camera has been silent for ``drain_s`` (or 1.5 times its
+  observed delay, if longer) before it moves on; they go to ``raw/rejected/``, journaled as
+  extras, so a slow camera's late file is never taken for the next LED's frame.
+* The frame timeout grows to 1.5 times the camera's observed shot-to-file delay when that is
+  longer than ``frame_timeout_s`` (:meth:`CaptureSequencer.frame_timeout`).
 * A file is verified before it counts: a half-written file, a truncated one, a duplicate copy
   and a file of the wrong size are journaled and skipped.
 * A dark frame (no light above ``min_signal``, or above the dark frame) is never kept as the
@@ -99,6 +103,8 @@ class CaptureSequencer:
         self._captured: list[int] = []
         self._last_shot = 0.0
         self._last_check = ""
+        self._inflight: list[float] = []  # monotonic times of shots whose file has not come
+        self._latencies: list[float] = []  # recent shot-to-file delays (oldest shot first)
 
     # -- the run ---------------------------------------------------------------------------------
     def run(self, *, progress: Progress | None = None) -> CaptureResult:
@@ -212,7 +218,7 @@ class CaptureSequencer:
                 maybe_fired += 1
                 self._fire(led, fired)
                 fired += 1
-                found = self._await_frame(s.frame_timeout_s)
+                found = self._await_frame(self.frame_timeout())
             except _Dark as dark:
                 received += 1
                 if not self._guard(lambda: led in self.dome.status().lit):
@@ -235,7 +241,8 @@ class CaptureSequencer:
                 continue
             if found is None or found == "rejected":
                 # the LED stays on: whatever file comes now, late or new, shows this LED
-                self._journal.append("no-frame", led=led, shot=fired, timeout_s=s.frame_timeout_s,
+                self._journal.append("no-frame", led=led, shot=fired,
+                                     timeout_s=round(self.frame_timeout(), 3),
                                      reason="timeout" if found is None else "bad file")
                 continue
             received += 1
@@ -255,7 +262,36 @@ class CaptureSequencer:
         self.counts["shots"] += 1
         self._journal.append("shot", led=led, attempt=previous + 1)
         self._last_shot = time.monotonic()
+        self._inflight.append(self._last_shot)
         self.dome.shutter(pulse_ms=self.settings.pulse_ms)
+
+    # -- camera timing ---------------------------------------------------------------------------
+    @property
+    def latency_s(self) -> float | None:
+        """Get the longest shot-to-file delay the camera showed lately (None before any file)."""
+        return max(self._latencies) if self._latencies else None
+
+    def frame_timeout(self) -> float:
+        """Return how long to wait for a shot's file: the setting, or longer for a slow camera.
+
+        The camera's delay is learnt from the files it delivers (each file is taken for the
+        oldest shot still waiting for one, which over- rather than under-estimates it); the
+        wait is then at least 1.5 times the longest recent delay.
+        """
+        latency = self.latency_s
+        base = self.settings.frame_timeout_s
+        return base if latency is None else max(base, 1.5 * latency + self.hot.settle_s)
+
+    def _quiet_s(self) -> float:
+        """Return how long the camera must stay silent before a shot's file is taken as lost."""
+        latency = self.latency_s or 0.0
+        return max(self.settings.drain_s, 1.5 * latency + self.hot.settle_s)
+
+    def _arrived(self) -> None:
+        """A file came: it is the oldest in-flight shot's (a camera delivers in order)."""
+        if self._inflight:
+            shot = self._inflight.pop(0)
+            self._latencies = (self._latencies + [time.monotonic() - shot])[-8:]
 
     def _await_frame(self, timeout: float) -> tuple[FrameInfo, bytes] | str | None:
         """Return the first good new frame within ``timeout``; raise _Dark for a black one.
@@ -274,6 +310,8 @@ class CaptureSequencer:
             for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                       tick_every=self._tick_every()):
                 checked = self._check_file(path)
+                if self._last_check != "duplicate":
+                    self._arrived()
                 if checked is None:
                     rejected = rejected or self._last_check == "rejected"
                     continue
@@ -311,26 +349,58 @@ class CaptureSequencer:
         return base + self.settings.min_signal
 
     def _drain(self, outstanding: int, led: int | None) -> None:
-        """Wait for files of shots still in flight; they are journaled as extras, not kept."""
-        deadline = self._last_shot + self.settings.drain_s
+        """Wait for the files of shots still in flight, before another LED is lit.
+
+        Such a file shows ``led`` but is not its frame: it is moved to ``raw/rejected/`` and
+        journaled (``file-extra``), never kept. The wait lasts until the camera has been silent
+        for :meth:`_quiet_s` (at least ``drain_s``, after the last shot), so a slow camera's late
+        file cannot arrive while the next LED is lit; shots still without a file then are
+        journaled as lost (``shots-lost``).
+        """
+        quiet = self._quiet_s()
+        deadline = max(self._last_shot + quiet, time.monotonic() + quiet / 2)
         while outstanding > 0 and (left := deadline - time.monotonic()) > 0:
             for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                       tick_every=self._tick_every()):
+                deadline = max(deadline, time.monotonic() + quiet)
                 try:
                     data = path.read_bytes()
                     info = inspect_frame(path, data=data)
                 except (FrameError, OSError):
                     outstanding -= 1
-                    self._journal.append("file-extra", source=str(path), led=led, valid=False)
+                    self._arrived()
+                    self._journal.append("file-extra", source=str(path), led=led, valid=False,
+                                         quarantined=self._quarantine(path, led))
                     continue
                 if info.sha256 in self._known:
                     self._journal.append("file-duplicate", source=str(path), sha256=info.sha256)
                     continue
                 self._known.add(info.sha256)
                 outstanding -= 1
+                self._arrived()
                 self.counts["extras"] += 1
                 self._journal.append("file-extra", source=str(path), led=led, valid=True,
-                                     sha256=info.sha256)
+                                     sha256=info.sha256, quarantined=self._quarantine(path, led))
+        if outstanding > 0:
+            self._journal.append("shots-lost", led=led, shots=outstanding,
+                                 waited_s=round(quiet, 3))
+        self._inflight.clear()
+
+    def _quarantine(self, path: Path, led: int | None) -> str | None:
+        """Move a camera file that is no LED's frame to ``raw/rejected/``; return where to."""
+        folder = self.session_dir / RAW_DIR / "rejected"
+        folder.mkdir(exist_ok=True)
+        tag = "dark" if led is None else f"led-{led:03d}"
+        target = folder / f"{tag}.late-{path.name}"
+        n = 1
+        while target.exists():
+            n += 1
+            target = folder / f"{tag}.late{n}-{path.name}"
+        try:
+            os.replace(path, target)
+        except OSError:
+            return None
+        return target.relative_to(self.session_dir).as_posix()
 
     # -- keeping frames --------------------------------------------------------------------------
     def _store(self, name: str, data: bytes) -> Path:
@@ -389,11 +459,13 @@ class CaptureSequencer:
                 maybe_fired += 1
                 self._fire(None, fired)
                 fired += 1
-                deadline = time.monotonic() + s.frame_timeout_s
+                deadline = time.monotonic() + self.frame_timeout()
                 while kept is None and (left := deadline - time.monotonic()) > 0:
                     for path in self.hot.wait(timeout=left, tick=self._keepalive,
                                               tick_every=self._tick_every()):
                         checked = self._check_file(path)
+                        if self._last_check != "duplicate":
+                            self._arrived()
                         if checked is not None:
                             received += 1
                             kept = checked

@@ -30,10 +30,12 @@ class CaptureSettings:
     pulse_ms : int
         Shutter pulse length.
     frame_timeout_s : float
-        Wait for the camera's file after each shot before shooting the same LED again.
+        Wait for the camera's file after each shot before shooting the same LED again
+        (longer when the camera has shown a longer delay).
     drain_s : float
         The latest a camera file may come after its shot. After a reshoot, the sequencer waits
-        until the LED's last shot is this old (or every shot has its file) before moving on.
+        until the camera has been silent this long (or 1.5 times its observed delay, if
+        longer), or every shot has its file, before it lights the next LED.
     max_shots : int
         Shots per LED before it is given up (left missing for ``--resume``).
     min_signal : float

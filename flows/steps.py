@@ -24,7 +24,6 @@ and ``lights.json`` are copied to ``calib-history/NNN/`` first.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import shutil
@@ -39,7 +38,7 @@ from calib.io import ImageStack, led_indices, list_images, stage_bytes
 from calib.lp import format_lp, read_lp
 from calib.profile import add_profile_version, profile_from_calibration, read_profile
 from calib.report import calibration_document, contact_sheet_png
-from dome.capture import SimulationConfig, capture, resume_session, simulate_capture, start_session
+from dome.capture import capture, resume_session, simulate_capture, start_session
 from dome.develop import develop_session
 from dome.sequencer import CaptureSettings
 from dome.errors import CaptureError, SessionError
@@ -73,20 +72,6 @@ LIGHTS_FILE = "lights.lp"
 HISTORY_DIR = "calib-history"
 
 
-#: Seconds per pixel the simulated camera may take to render and write a frame (it takes about
-#: 2 µs per pixel on a busy 2-core machine: 1.7 s at 1024x768); three times that, so that a
-#: frame is never given up for late, shot again and then taken for the next LED's.
-SIMULATED_S_PER_PIXEL = 6e-6
-
-
-def simulated_capture_settings(size: tuple[int, int]):
-    """Sequencer settings for the simulated camera, with frame timeouts that fit ``size``."""
-    margin = SIMULATED_S_PER_PIXEL * size[0] * size[1]
-    base = SimulationConfig().capture_settings(expected_size=tuple(size))
-    return dataclasses.replace(base, frame_timeout_s=base.frame_timeout_s + margin,
-                               drain_s=base.drain_s + margin)
-
-
 def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Progress = None) -> Path:
     """Shoot a session, or the frames it still misses when ``captures/session_id`` exists.
 
@@ -100,7 +85,6 @@ def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Prog
         result = simulate_capture(
             captures, leds=spec.leds, size=tuple(spec.size), faults=list(spec.faults),
             seed=spec.seed, dark=spec.dark, session_id=session_id, progress=progress,
-            settings=simulated_capture_settings(tuple(spec.size)),
         )
     else:
         profile = read_profile(spec.profile)

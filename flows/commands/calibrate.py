@@ -131,7 +131,7 @@ def run(args) -> int:
         cal = calibrate(
             stack, names=stack.names, spheres=args.spheres, camera=camera, pixel_size_mm=pixel_size,
             refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch,
-            dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm else None, progress=report,
+            dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm and pixel_size else None, progress=report,
         )
     entry_names = _entry_names(paths, lp_path)
     keep = cal.valid

@@ -139,6 +139,10 @@ def test_bad_arguments(synthetic):
         calibrate(frames, min_lights=0)
     with pytest.raises(CalibrationError, match="no frames"):
         calibrate([])
+    with pytest.raises(ValueError, match="needs pixel_size_mm"):
+        calibrate(frames, dome_radius_mm=250.0)
+    with pytest.raises(ValueError, match="pixel_size_mm must be a positive"):
+        calibrate(frames, pixel_size_mm=-1.0)
 
 
 def test_one_sphere_and_a_known_dome_radius_place_near_lights_on_the_dome(synthetic):

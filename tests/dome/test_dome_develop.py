@@ -9,9 +9,9 @@ import rawpy
 
 from dome import scene
 from dome.camera import SimulatedCamera, simulated_leds
-from dome.develop import develop_frame, develop_session, flat_gain
+from dome.develop import develop_frame, develop_frames, develop_session, flat_gain, stack_white_balance
 from dome.dng import encode_dng
-from dome.errors import DevelopError, SessionError
+from dome.errors import DevelopError, DomeError, SessionError
 from dome.session import new_session
 
 LEDS = simulated_leds(8)
@@ -154,3 +154,40 @@ def test_develop_errors(tmp_path):
         develop_session(empty)
     assert not (empty / "developed").exists()
     assert not [p for p in empty.iterdir() if p.name.startswith(".developed")]
+
+
+@pytest.mark.parametrize("keep", [0.6, 0.95])
+def test_a_truncated_dng_is_a_develop_error_naming_the_file(tmp_path, keep):
+    folder = make_session(tmp_path, {"led-001": {1: 255}, "led-002": {2: 255}})
+    path = folder / "raw" / "led-002.dng"
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])  # a copy that stopped part-way
+    with rawpy.imread(str(path)) as raw:  # what LibRaw itself says: no file name
+        with pytest.raises(rawpy.LibRawError) as raw_error:
+            raw.raw_image_visible
+    assert str(path.name) not in str(raw_error.value)
+    with pytest.raises(DevelopError, match=r"led-002\.dng: .*truncated or damaged") as error:
+        develop_frame(path)
+    assert isinstance(error.value, DomeError)
+    with pytest.raises(DevelopError, match=r"led-002\.dng"):
+        develop_session(folder)
+    assert not (folder / "developed").exists()  # nothing half-written
+
+
+def test_develop_frames_in_parts_matches_develop_session(tmp_path):
+    folder = make_session(tmp_path, {f"led-{i:03d}": {i: 255} for i in range(1, 5)})
+    whole = develop_session(folder, workers=1)
+    wb = stack_white_balance(folder)
+    assert wb == whole.white_balance
+    parts = tmp_path / "parts"
+    clipped = {}
+    for leds in ([1, 3], [2, 4]):  # as two Dask workers would, each with the stack's wb
+        clipped.update(develop_frames(folder, leds, out_dir=parts, wb=wb))
+    assert clipped == whole.clipped
+    for led in range(1, 5):
+        name = f"led-{led:03d}.png"
+        assert np.array_equal(read16(parts / name), read16(folder / "developed" / name))
+        assert (parts / "previews" / f"led-{led:03d}.jpg").is_file()
+    with pytest.raises(SessionError, match=r"no frame for LEDs \[7\]"):
+        develop_frames(folder, [1, 7], out_dir=tmp_path / "x", wb=wb)
+    assert not (tmp_path / "x").exists()  # checked before anything is written

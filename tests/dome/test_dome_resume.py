@@ -10,9 +10,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from dome.capture import SimulationConfig, simulate_capture
+from dome.capture import SimulationConfig, resume_session, simulate_capture
 from dome.errors import CaptureError
 from dome.session import read_journal, session_progress
 from dome.testing import check_simulated_session
@@ -112,3 +113,29 @@ def test_a_kept_frame_is_never_overwritten(tmp_path):
             sequencer._store("led-001.dng", b"other bytes")
     assert (result.session_dir / "raw" / "led-001.dng").read_bytes() != b"other bytes"
     assert not list((result.session_dir / "raw").glob(".*"))
+
+
+def raw_mean(path) -> float:
+    import rawpy
+
+    with rawpy.imread(str(path)) as raw:
+        black = np.asarray(raw.black_level_per_channel, float)[raw.raw_colors_visible]
+        return float((raw.raw_image_visible - black).mean())
+
+
+def test_frames_shot_after_a_resume_match_a_fresh_sessions(tmp_path):
+    fresh = simulate_capture(tmp_path / "a", leds=4, size=(96, 64), seed=7)
+    resumed = simulate_capture(tmp_path / "b", leds=4, size=(96, 64), seed=7)
+    assert fresh.state == resumed.state == "complete"
+    for led in (3, 4):  # as if the first run had stopped after LED 2
+        (resumed.session_dir / "raw" / f"led-{led:03d}.dng").unlink()
+    again = resume_session(resumed.session_dir)
+    assert again.state == "complete" and again.captured == [3, 4]
+    truth = json.loads((resumed.session_dir / "simulator.json").read_text())
+    for led in (1, 2, 3, 4):
+        a = raw_mean(fresh.session_dir / "raw" / f"led-{led:03d}.dng")
+        b = raw_mean(resumed.session_dir / "raw" / f"led-{led:03d}.dng")
+        assert abs(b / a - 1) < 1e-3, (led, b / a)  # noise only; was 0.7 % dimmer
+    assert truth["seed"] == 7
+    checks = check_simulated_session(resumed.session_dir)
+    assert all(c.identified == c.led for c in checks)

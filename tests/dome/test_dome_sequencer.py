@@ -101,3 +101,34 @@ def test_a_session_without_faults_shoots_each_led_once(tmp_path):
         off = next(i for i, (k, v) in enumerate(order) if k == "cmd" and isinstance(v, str) and v.endswith(f" OFF {led}"))
         frame = next(i for i, (k, v) in enumerate(order) if k == "frame" and v == led)
         assert on < frame < off
+
+
+def test_a_camera_slower_than_the_frame_timeout_never_mislabels_a_frame(tmp_path):
+    # every file comes 0.3-0.9 s after its shot, the sequencer is told to wait only 0.25 s: it
+    # reshoots, and the late files of those reshoots must never be taken for the next LED's
+    slow = SimulationConfig(camera_delay_s=(0.3, 0.9), boot_s=0.1, reply_timeout_s=0.15,
+                            settle_s=0.05)
+    settings = slow.capture_settings(frame_timeout_s=0.25, drain_s=0.3, expected_size=(160, 120))
+    result = simulate_capture(tmp_path, leds=LEDS, size=(160, 120), seed=5, config=slow,
+                              settings=settings)
+    counts = check_session(result)  # every kept frame's highlights are its own LED's
+    assert counts["reshoots"] > 0 and counts["extras"] > 0, dict(counts)
+    events = read_journal(result.session_dir)
+    extras = [e for e in events if e["event"] == "file-extra"]
+    assert len(extras) == counts["extras"]
+    quarantined = sorted(p.name for p in (result.session_dir / "raw" / "rejected").iterdir())
+    assert quarantined == sorted(e["quarantined"].rsplit("/", 1)[1] for e in extras)
+    # each late file showed the LED it was journaled under, not the one shot next
+    for e in extras:
+        assert e["quarantined"].split("/")[-1].startswith(f"led-{e['led']:03d}.late-")
+
+
+def test_the_simulation_waits_longer_for_a_camera_that_renders_slowly(tmp_path):
+    result = simulate_capture(tmp_path, leds=2, size=(320, 240), seed=1)
+    recorded = load_session(result.session_dir)["settings"]
+    render_s = recorded["render_s"]
+    assert render_s > 0
+    capture = recorded["capture"]
+    assert capture["frame_timeout_s"] >= 0.7 + 2 * render_s - 5e-3  # both rounded to ms
+    assert capture["drain_s"] >= 1.6 + 2 * render_s - 5e-3
+    assert result.counts["reshoots"] == 0 and result.state == "complete"
