@@ -129,6 +129,9 @@ class SiteRequestHandler(http.server.BaseHTTPRequestHandler):
 
     server_version = "rtiflow-serve"
     protocol_version = "HTTP/1.1"
+    # TCP_NODELAY: without it the last short segment of each reply waits for the client's
+    # delayed ACK (about 40 ms on Linux), which made every tile of a pyramid take ~40 ms.
+    disable_nagle_algorithm = True
 
     def log_message(self, format, *args):  # noqa: A002 - the base class's signature
         LOG.debug("%s %s", self.address_string(), format % args)

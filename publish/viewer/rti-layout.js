@@ -53,13 +53,29 @@ export async function fetchChecked(url, { as = "json", timeout = FETCH_TIMEOUT_M
 // createImageBitmap decodes off the main thread with colour conversion and premultiplication
 // off (the same contract as UNPACK_COLORSPACE_CONVERSION_WEBGL = NONE, which the renderer also
 // sets for the <img> fallback).
-export async function loadImage(url, { timeout = FETCH_TIMEOUT_MS } = {}) {
+export async function loadImage(url, { timeout = FETCH_TIMEOUT_MS, marks = null } = {}) {
+  const t0 = performance.now();
   const blob = await fetchChecked(url, { as: "blob", timeout });
+  const t1 = performance.now();
+  if (marks) {
+    marks.fetchMs += t1 - t0;
+    marks.lastFetched = t1;
+  }
   if (typeof createImageBitmap === "function") {
     try {
-      return await createImageBitmap(blob, {
-        colorSpaceConversion: "none", premultiplyAlpha: "none", imageOrientation: "from-image",
-      });
+      // A JPEG has no alpha, so premultiplication cannot change its texels, and Chromium's
+      // premultiplyAlpha: "none" path costs about half as much again as the decode: ask for it
+      // only for other formats (a PNG normals image may carry alpha).
+      const opaque = blob.type === "image/jpeg" || /\.jpe?g$/i.test(url);
+      const bitmap = await createImageBitmap(blob, opaque
+        ? { colorSpaceConversion: "none", imageOrientation: "from-image" }
+        : { colorSpaceConversion: "none", premultiplyAlpha: "none", imageOrientation: "from-image" });
+      if (marks) {
+        const t2 = performance.now();
+        marks.decodeMs += t2 - t1;
+        marks.lastDecoded = t2;
+      }
+      return bitmap;
     } catch (err) {
       // fall through to <img>
     }
@@ -162,28 +178,40 @@ function sameOrigin(base) {
 // Open the bundle at base (a folder URL). Returns {base, info, manifest, metadata, layout, rasters}.
 export async function openBundle(baseUrl) {
   let base = sameOrigin(baseUrl);
+  // Round trips are the cost here: the files that do not depend on each other are asked for
+  // together (the pinned version's manifest with its info.json, metadata.json and plane_0.dzi).
+  const describe = (folder, kind) => Promise.all([
+    fetchChecked(folder + "info.json").then((v) => ({ ok: true, v }), (err) => ({ ok: false, err })),
+    fetchChecked(folder + "metadata.json", { optional: true }),
+    kind === "image" ? Promise.resolve(null) : fetchChecked(folder + "plane_0.dzi", { as: "text", optional: true }),
+  ]);
   let manifest = await fetchChecked(base + "manifest.json", { optional: true });
   const pinned = versionedBase(manifest);
+  let described = null;
   if (pinned) {
     const pinnedBase = new URL(pinned, base).href;
-    const again = await fetchChecked(pinnedBase + "manifest.json", { optional: true });
+    const [again, guess] = await Promise.all([
+      fetchChecked(pinnedBase + "manifest.json", { optional: true }),
+      describe(pinnedBase, manifest.layout),
+    ]);
     if (again && again.version === manifest.version) {
       base = pinnedBase;
       manifest = again;
+      described = guess;
     }
   }
-  const [info, metadata] = await Promise.all([
-    fetchChecked(base + "info.json"),
-    fetchChecked(base + "metadata.json", { optional: true }),
-  ]);
+  let kind = manifest && (manifest.layout === "deepzoom" || manifest.layout === "image") ? manifest.layout : null;
+  const [infoResult, metadata, dziGuess] = described || await describe(base, kind);
+  if (!infoResult.ok) throw infoResult.err;
+  const info = infoResult.v;
   if (!info || typeof info !== "object") throw new LoadError(base + "info.json", "not a bundle description");
   const nplanes = info.colorspace === "mycc" && Array.isArray(info.yccplanes)
     ? info.yccplanes.reduce((a, b) => a + b, 0) : info.nplanes;
   const njpegs = Math.ceil(nplanes / 3);
-  let kind = manifest && (manifest.layout === "deepzoom" || manifest.layout === "image") ? manifest.layout : null;
   let dzi = null;
   if (kind !== "image") {
-    const text = await fetchChecked(base + "plane_0.dzi", { as: "text", optional: kind !== "deepzoom" });
+    const text = dziGuess;
+    if (text === null && kind === "deepzoom") throw new LoadError(base + "plane_0.dzi", "missing (manifest.json says deepzoom)");
     if (text !== null) {
       dzi = parseDzi(text, base + "plane_0.dzi");
       if (dzi.width !== info.width || dzi.height !== info.height) {

@@ -49,16 +49,6 @@ void main() {
 }`;
 }
 
-function compile(gl, type, source) {
-  const shader = gl.createShader(type);
-  gl.shaderSource(shader, source);
-  gl.compileShader(shader);
-  if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) {
-    throw new Error(`shader does not compile: ${gl.getShaderInfoLog(shader)}`);
-  }
-  return shader;
-}
-
 export class Renderer {
   constructor(canvas, model, layerCount) {
     const gl = canvas.getContext("webgl2", {
@@ -70,20 +60,19 @@ export class Renderer {
     this.canvas = canvas;
     this.model = model;
     this.layerCount = layerCount;
+    // Compiling and linking are only queued here; the first status query (in link(), called
+    // once the first images have been requested) waits for them, so they overlap the downloads.
     const program = gl.createProgram();
-    gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, VERTEX));
-    gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, fragmentSource(model.njpegs)));
+    this.shaders = [[gl.VERTEX_SHADER, VERTEX], [gl.FRAGMENT_SHADER, fragmentSource(model.njpegs)]].map(([type, source]) => {
+      const shader = gl.createShader(type);
+      gl.shaderSource(shader, source);
+      gl.compileShader(shader);
+      gl.attachShader(program, shader);
+      return shader;
+    });
     gl.linkProgram(program);
-    if (!gl.getProgramParameter(program, gl.LINK_STATUS)) {
-      throw new Error(`shader does not link: ${gl.getProgramInfoLog(program)}`);
-    }
     this.program = program;
-    const names = ["u_rect", "u_uv", "u_canvas", "u_tex", "u_base", "u_w", "u_scale", "u_bias", "u_mode", "u_layer"];
-    this.loc = Object.fromEntries(names.map((n) => [n, gl.getUniformLocation(program, n)]));
-    gl.useProgram(program);
-    gl.uniform1i(this.loc.u_tex, 0);
-    gl.uniform3fv(this.loc.u_scale, model.scale);
-    gl.uniform3fv(this.loc.u_bias, model.bias);
+    this.loc = null;
     gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
     gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
@@ -91,7 +80,28 @@ export class Renderer {
     this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
   }
 
+  // Check the program queued by the constructor and look its uniforms up (once).
+  link() {
+    if (this.loc) return;
+    const gl = this.gl, program = this.program;
+    if (!gl.getProgramParameter(program, gl.LINK_STATUS)) {
+      for (const shader of this.shaders) {
+        if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) {
+          throw new Error(`shader does not compile: ${gl.getShaderInfoLog(shader)}`);
+        }
+      }
+      throw new Error(`shader does not link: ${gl.getProgramInfoLog(program)}`);
+    }
+    const names = ["u_rect", "u_uv", "u_canvas", "u_tex", "u_base", "u_w", "u_scale", "u_bias", "u_mode", "u_layer"];
+    this.loc = Object.fromEntries(names.map((n) => [n, gl.getUniformLocation(program, n)]));
+    gl.useProgram(program);
+    gl.uniform1i(this.loc.u_tex, 0);
+    gl.uniform3fv(this.loc.u_scale, this.model.scale);
+    gl.uniform3fv(this.loc.u_bias, this.model.bias);
+  }
+
   setLight(uniforms) {
+    this.link();
     const gl = this.gl;
     gl.useProgram(this.program);
     gl.uniform3fv(this.loc.u_base, uniforms.base);
@@ -134,6 +144,7 @@ export class Renderer {
   }
 
   begin() {
+    this.link();
     const gl = this.gl;
     gl.viewport(0, 0, gl.drawingBufferWidth, gl.drawingBufferHeight);
     gl.clearColor(0.102, 0.106, 0.114, 1);
@@ -177,6 +188,7 @@ export class TileStore {
     this.active = 0;
     this.clock = 0;
     this.requested = 0;
+    this.marks = { fetchMs: 0, decodeMs: 0 }; // performance.now() marks and summed times of loads
   }
 
   key(level, col, row) {
@@ -234,9 +246,11 @@ export class TileStore {
   async load({ tile, raster }) {
     const url = this.layout.tileUrl(this.base, this.layout.kind === "image" ? raster : raster, tile.level, tile.col, tile.row);
     this.requested++;
+    const tm = this.marks;
+    if (!tm.firstRequest) tm.firstRequest = performance.now();
     let image;
     try {
-      image = await loadImage(url);
+      image = await loadImage(url, { marks: tm });
     } catch (err) {
       tile.pending.delete(raster);
       tile.failed = true;
@@ -265,6 +279,7 @@ export class TileStore {
       return;
     }
     tile.loaded.add(raster);
+    tm.lastUpload = performance.now();
     const planesDone = this.planeRasters.every((r) => tile.loaded.has(r));
     const becameReady = planesDone && (!tile.ready || raster === "normals");
     if (becameReady) {

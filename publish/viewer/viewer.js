@@ -53,7 +53,7 @@ const api = {
   get tileRequests() { return state.store ? state.store.requested : 0; },
   get timing() {
     const st = state.store || {};
-    return { ...marks, uploadMs: st.uploadMs || 0, mipmapMs: st.mipmapMs || 0, drawMs: stats.drawMs };
+    return { ...marks, ...(st.marks || {}), uploadMs: st.uploadMs || 0, mipmapMs: st.mipmapMs || 0, drawMs: stats.drawMs };
   },
 };
 window.rtiViewer = api;
@@ -147,6 +147,7 @@ function drawFrame() {
     $("rti-status").textContent = state.isReady ? "Loading tiles…" : `Loading ${Math.min(store.loadedPlanes(), total)} of ${total} images…`;
     return;
   }
+  if (!state.isReady) marks.drawn = performance.now();
   state.renderer.gl.finish();
   stats.drawMs += performance.now() - drawStart;
   stats.frames++;
@@ -444,12 +445,20 @@ async function start() {
   else if (mode && /^layer:\d+$/.test(mode) && Number(mode.slice(6)) < layerCount) state.display = mode;
   $("rti-normals").setAttribute("aria-pressed", String(state.display === "normals"));
   const canvas = $("rti-canvas");
+  marks.glStart = performance.now();
   state.renderer = new Renderer(canvas, model, layerCount);
-  state.renderer.setLight(model.uniforms(...state.light));
   state.store = new TileStore(state.renderer, bundle.layout, bundle.base, bundle.rasters, {
     onTile: onTileArrived,
     onError: fail,
   });
+  // Ask for the first frame's images now rather than at the first animation frame, so that
+  // the downloads overlap the shader compilation.
+  resizeCanvas();
+  state.store.want(visibleTiles(chooseLevel()), { normals: state.display === "normals" });
+  marks.requested = performance.now();
+  state.renderer.link();
+  marks.glDone = performance.now();
+  state.renderer.setLight(model.uniforms(...state.light));
   canvas.addEventListener("webglcontextlost", (e) => {
     e.preventDefault();
     fail(new Error("The graphics context was lost; reload the page."));
