@@ -138,6 +138,7 @@ def main(argv=None) -> int:
         publish_bundle(bundle, site, "tiled", tiles=True)
         print(f"bundle: {args.size}x{args.size}, 18 planes bilinear/mrgb, {origin}, {bundle_bytes(bundle) / 1e6:.1f} MB")
         print("browser: Debian Chromium headless, WebGL 2 on SwiftShader (software rendering on the CPU)")
+        print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} CPUs")
         with serve_site(site) as (_server, url), sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=CHROMIUM_ARGS)
             print(f"{'layout':8} {'view':22} {'first complete frame, s (runs)':34} median")
@@ -147,6 +148,7 @@ def main(argv=None) -> int:
                     times = first_frame_times(browser, f"{url}{layout}/index.html{query}", args.runs, viewport)
                     print(f"{layout:8} {label:22} {', '.join(f'{t:.2f}' for t in times):34} {statistics.median(times):.2f}")
             browser.close()
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         if not args.no_bytes:
             rows = bytes_per_type(work)
             if rows:

@@ -213,7 +213,9 @@ def _detect(frames, count, detect_size, report, shape_of):
             if raw.dtype not in (np.uint8, np.uint16, np.float32):
                 raw = as_grey(raw)
             raw = _cv.resize_area(raw, (h // factor, w // factor))
-        small.append(as_grey(raw).astype(np.float16))
+        # float32, not float16: the dark surround of a sphere needs the precision (a float16
+        # stack lost one of two spheres on a 640x480 capture)
+        small.append(as_grey(raw))
         report()
     found = find_spheres(np.asarray(small, np.float32))
     offset = (factor - 1) / 2.0

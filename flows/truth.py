@@ -1,10 +1,13 @@
 """How far a simulated session's calibrated lights are from the simulator's ground truth.
 
 A simulated session holds ``simulator.json``: the image size, the simulated camera's spheres and
-the LED positions in mm. The true light of a frame, as a sphere calibration sees it, is the
-direction from each sphere's reflection point toward the LED (near point lights), averaged over
-the spheres — :func:`dome.scene.highlight_truth` computes it. The error is the angle between
-that and the direction ``lights.lp`` gives the frame.
+the LED positions in mm. What the true light of a frame is depends on what the calibration
+could estimate (``calib.json``): with two or more spheres it triangulates the LED's position and
+``lights.lp`` gives the direction from the image centre toward it, so the truth is the direction
+from the origin of the dome frame toward the LED; with one sphere the lights are the directions
+that sphere sees, so the truth is the direction from its reflection point toward the LED
+(:func:`dome.scene.highlight_truth`, averaged over the spheres). The error is the angle between
+the truth and the direction ``lights.lp`` gives the frame.
 """
 
 from __future__ import annotations
@@ -37,11 +40,18 @@ def angle_deg(a, b) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
 
 
-def true_directions(truth: dict, leds) -> np.ndarray:
-    """Ground-truth light direction of each LED in ``leds``, shape (N, 3)."""
+def true_directions(truth: dict, leds, *, from_centre: bool = False) -> np.ndarray:
+    """Ground-truth light direction of each LED in ``leds``, shape (N, 3).
+
+    ``from_centre``: the direction from the image centre toward the LED (what a triangulated
+    calibration reports) instead of the mean of what the spheres see.
+    """
     width, height = truth["image_size"]
-    scene = simulated_scene(int(width), int(height), seed=int(truth.get("seed", 0)))
     positions = {int(led["index"]): led["position_mm"] for led in truth["leds"]}
+    if from_centre:
+        vectors = np.array([positions[int(led)] for led in leds], float)
+        return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+    scene = simulated_scene(int(width), int(height), seed=int(truth.get("seed", 0)))
     out = []
     for led in leds:
         directions = [h.direction for h in dome_scene.highlight_truth(scene, positions[int(led)], kind="point")]
@@ -62,11 +72,18 @@ def calibration_error(session_dir) -> dict | None:
     truth = json.loads(truth_path.read_text(encoding="utf-8"))
     lights = read_lp(lights_path)
     leds = led_indices([Path(n).name for n in lights.names])
-    errors = angle_deg(lights.directions, true_directions(truth, leds))
+    calib_path = folder / "calib.json"
+    sources = set()
+    if calib_path.exists():
+        calib = json.loads(calib_path.read_text(encoding="utf-8"))
+        sources = {light.get("direction_source") for light in calib.get("lights", []) if light.get("valid")}
+    triangulated = sources == {"position"}
+    errors = angle_deg(lights.directions, true_directions(truth, leds, from_centre=triangulated))
     worst = int(np.argmax(errors))
     return {
         "lights": len(leds),
         "mean_deg": float(errors.mean()),
         "max_deg": float(errors.max()),
         "worst_led": int(leds[worst]),
+        "truth": "direction from the image centre to the LED" if triangulated else "mean of the spheres' directions",
     }

@@ -56,7 +56,9 @@ def test_demo_runs_the_whole_path(demo_run):
     summary = document["summary"]
     assert document["mode"] == "prefect" and document["prefect_startup_s"] > 0
     assert summary["frames"] == 12 and summary["published"]["page"].endswith("first/index.html")
-    assert summary["calibration_error"]["mean_deg"] >= 0
+    # the spheres' calibration recovers the simulator's LED directions: ~1.2 deg on these tiny
+    # 160x120 frames (spheres of 18 px radius), ~0.03 deg at 640x480
+    assert 0 <= summary["calibration_error"]["mean_deg"] < 2.5
     assert summary["bundle"]["bytes"] > 0
 
 
