@@ -286,6 +286,18 @@ def stack_white_balance(session_dir) -> list[float] | None:
     return camera_white_balance(first) if first.suffix.lower() in RAW_SUFFIXES else None
 
 
+def _check_options(*, workers, fmt, output_color, wb) -> None:
+    """Raise ValueError, naming the parameter, before anything is read or written."""
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if fmt not in _FORMATS:
+        raise ValueError(f"fmt must be one of {sorted(_FORMATS)}, got {fmt!r}")
+    if output_color not in _COLOR_SPACES:
+        raise ValueError(f"output_color must be one of {_COLOR_SPACES}, got {output_color!r}")
+    if wb is not None and (len(wb) != 4 or min(wb) <= 0):
+        raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}")
+
+
 def develop_frames(session_dir, leds, *, out_dir, wb=None, flat=None, dark: bool = True,
                    output_color: str = "raw", fmt: str = "png", previews: bool = True,
                    workers: int = 1, progress: Callable[[int, int], None] | None = None
@@ -310,14 +322,7 @@ def develop_frames(session_dir, leds, *, out_dir, wb=None, flat=None, dark: bool
         As in :func:`develop_session`; ``wb`` default :func:`stack_white_balance`.
     """
     folder = Path(session_dir)
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    if fmt not in _FORMATS:
-        raise ValueError(f"fmt must be one of {sorted(_FORMATS)}, got {fmt!r}")
-    if output_color not in _COLOR_SPACES:
-        raise ValueError(f"output_color must be one of {_COLOR_SPACES}, got {output_color!r}")
-    if wb is not None and (len(wb) != 4 or min(wb) <= 0):
-        raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}")
+    _check_options(workers=workers, fmt=fmt, output_color=output_color, wb=wb)
     all_frames, dark_path = _frames(folder)
     leds = [int(i) for i in leds]
     absent = [i for i in leds if i not in all_frames]
@@ -376,14 +381,7 @@ def develop_session(session_dir, *, workers: int = 2, wb=None, flat=None, dark: 
     """
     folder = Path(session_dir)
     load_session(folder)
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    if fmt not in _FORMATS:
-        raise ValueError(f"fmt must be one of {sorted(_FORMATS)}, got {fmt!r}")
-    if output_color not in _COLOR_SPACES:
-        raise ValueError(f"output_color must be one of {_COLOR_SPACES}, got {output_color!r}")
-    if wb is not None and (len(wb) != 4 or min(wb) <= 0):
-        raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}")
+    _check_options(workers=workers, fmt=fmt, output_color=output_color, wb=wb)
     frames, dark_path = _frames(folder)
     if not frames:
         raise SessionError(f"{folder / RAW_DIR}: no led-NNN frames to develop")
