@@ -1,6 +1,12 @@
 """Pytest configuration shared by the tests and the doctests of every package."""
 
+import sys
+from pathlib import Path
+
 collect_ignore = ["flows/__main__.py", "benchmarks"]
+
+# Test helpers shared across test folders (tests run in importlib mode, with no package imports).
+sys.path.insert(0, str(Path(__file__).resolve().parent / "tests" / "encode"))
 
 
 def pytest_addoption(parser):

@@ -1,6 +1,5 @@
 """Writing and reading relight bundles: layout, JPEG form, atomicity, legacy forms, bad bundles."""
 
-import importlib.util
 import json
 import os
 import sys
@@ -12,18 +11,8 @@ import pytest
 import encode.bundle as bundle_module
 from encode.bundle import Bundle, BundleInfo, format_info, read_bundle, read_info, write_bundle
 from encode.errors import BundleError, EncodeError
+import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
-def _load_builders():
-    name = "encode_bundle_builders"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-builders = _load_builders()
 
 #: relight's key order (RtiBuilder::saveJSON), rtiflow's own block last.
 KEY_ORDER = ["width", "height", "format", "pixelSizeInMM", "type", "resolution", "colorspace",

@@ -1,6 +1,5 @@
 """PSNR, SSIM and the per-light evaluation of a bundle."""
 
-import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -12,19 +11,7 @@ from scipy.ndimage import gaussian_filter
 from encode.errors import InputError
 from encode.quality import evaluate_bundle, psnr, ssim
 from encode.render import render, to_uint8
-
-
-def _load_builders():
-    name = "encode_bundle_builders"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-builders = _load_builders()
+import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
 
 def test_psnr_known_values():

@@ -1,6 +1,5 @@
 """The reference renderer against analytic values for every bundle type (reference §3)."""
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -13,19 +12,8 @@ from encode.errors import BundleError
 from encode.quantise import dequantise_planes
 from encode.render import plane_weights, render, to_uint8
 from encode.weights import adaptive_rbf_weights, octahedral_directions
+import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
-
-def _load_builders():
-    name = "encode_bundle_builders"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-builders = _load_builders()
 
 LIGHTS = [np.array(v) / np.linalg.norm(v) for v in ([0, 0, 1], [0.5, 0.3, 0.8], [-0.6, 0.2, 0.77], [0.1, -0.9, 0.4])]
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -19,24 +18,14 @@ from encode.bundle import write_bundle
 from flows.cli import main
 from publish.manifest import verify_manifest
 from publish.siteindex import current_version
+import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _load_builders():
-    name = "encode_bundle_builders"
-    if name not in sys.modules:
-        path = ROOT / "tests" / "encode" / f"{name}.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
 @pytest.fixture
 def bundle_dir(tmp_path):
-    return write_bundle(tmp_path / "bundle", _load_builders().build("bilinear", "mrgb", 12).bundle)
+    return write_bundle(tmp_path / "bundle", builders.build("bilinear", "mrgb", 12).bundle)
 
 
 def test_publish_makes_the_object_folder(bundle_dir, tmp_path, capsys):

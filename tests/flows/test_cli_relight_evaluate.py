@@ -1,6 +1,5 @@
 """``rtiflow relight`` and ``rtiflow evaluate`` through the real dispatcher."""
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -14,20 +13,7 @@ from encode.bundle import read_bundle, write_bundle
 from encode.colour import srgb_encode
 from encode.render import render, to_uint8
 from flows.cli import main
-
-
-def _load_builders():
-    name = "encode_bundle_builders"
-    if name not in sys.modules:
-        path = Path(__file__).resolve().parents[1] / "encode" / f"{name}.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-builders = _load_builders()
+import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
 
 def read_png(path):
