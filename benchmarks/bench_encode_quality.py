@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from calib.lp import read_lp  # noqa: E402
+from formats.lp import read_lp  # noqa: E402
 from encode.bundle import read_bundle, write_bundle  # noqa: E402
 from encode.encoder import encode_images, holdout_indices  # noqa: E402
 from encode.images import match_images, read_image  # noqa: E402

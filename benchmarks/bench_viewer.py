@@ -111,7 +111,7 @@ def bytes_per_type(work: Path) -> list[tuple[str, str, int, int]]:
     capture = DATASETS / "realrti" / "item3"
     if not (capture / "dirs.lp").is_file():
         return []
-    from calib.lp import read_lp
+    from formats.lp import read_lp
     from encode.bundle import write_bundle
     from encode.encoder import encode_images
     from encode.images import match_images

@@ -1,4 +1,4 @@
-"""Light calibration from reflective spheres, .lp and .dome files, dome profiles.
+"""Light calibration from reflective spheres, .dome files, dome profiles (``.lp`` files: :mod:`formats.lp`).
 
 The pipeline (:func:`calibrate`) finds chrome or black glossy spheres in a stack, fits their
 silhouettes, finds each frame's highlight, turns it into a light direction (orthographic or
@@ -7,7 +7,9 @@ Pixel coordinates are ``(row, col)``; lights are unit vectors in the dome frame 
 y image top, z toward the camera).
 """
 
-from calib.calibrate import as_grey, calibrate, patch_gains
+from calib.calibrate import calibrate
+from calib.frames import as_grey
+from calib.lights import patch_gains
 from calib.combine import average_directions, intersect_rays, light_directions
 from calib.direction import Camera, SphereGeometry, fit_cone, highlight_direction, sphere_geometry, upward_mask
 from calib.dome import DomeFile, format_dome, parse_dome, read_dome, spherical_positions, write_dome
@@ -21,7 +23,6 @@ from calib.errors import (
 from calib.geometry import CurveFit, fit_circle, fit_ellipse
 from calib.highlight import FailedHighlight, Highlight, find_highlight
 from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
-from calib.lp import LightFile, LpFormatError, format_lp, parse_lp, read_lp, write_lp
 from calib.profile import (
     DomeProfile,
     add_profile_version,
@@ -46,8 +47,6 @@ __all__ = [
     "Highlight",
     "ImageReadError",
     "ImageStack",
-    "LightFile",
-    "LpFormatError",
     "Sphere",
     "SphereGeometry",
     "SphereNotFoundError",
@@ -66,21 +65,18 @@ __all__ = [
     "fit_cone",
     "fit_ellipse",
     "format_dome",
-    "format_lp",
     "highlight_direction",
     "intersect_rays",
     "light_directions",
     "led_indices",
     "list_images",
     "parse_dome",
-    "parse_lp",
     "patch_gains",
     "profile_from_calibration",
     "profile_versions",
     "read_dome",
     "read_image",
     "read_lens",
-    "read_lp",
     "read_profile",
     "refine_on_frames",
     "refine_sphere",
@@ -88,5 +84,4 @@ __all__ = [
     "sphere_geometry",
     "upward_mask",
     "write_dome",
-    "write_lp",
 ]

@@ -31,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from calib.errors import CalibrationFileError
-from calib.io import write_bytes_atomic
+from formats.durable import write_text
+from formats.jsonfile import parse_json
 
 CONFIGURATIONS = ("directional", "spherical", "lights3d")
 
@@ -100,12 +101,7 @@ def parse_dome(text: str, *, source: str = "<dome>") -> DomeFile:
     CalibrationFileError
         On text that is not a JSON object, a bad key value, or arrays of different lengths.
     """
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CalibrationFileError(f"{source}: not JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(document, dict):
-        raise CalibrationFileError(f"{source}: a .dome file must hold a JSON object")
+    document = parse_json(text, source=source, error=CalibrationFileError, what=".dome file")
     config = document.get("lightConfiguration", "directional")
     if config not in CONFIGURATIONS:
         raise CalibrationFileError(f"{source}: lightConfiguration must be one of {CONFIGURATIONS}, not {config!r}")
@@ -171,7 +167,7 @@ def read_dome(path: str | os.PathLike) -> DomeFile:
 
 def write_dome(path: str | os.PathLike, dome: DomeFile) -> None:
     """Write a ``.dome`` file atomically."""
-    write_bytes_atomic(path, format_dome(dome).encode("utf-8"))
+    write_text(path, format_dome(dome))
 
 
 def spherical_positions(directions, dome_diameter_mm: float, vertical_offset_mm: float = 0.0) -> np.ndarray:

@@ -6,8 +6,10 @@ Hierarchy::
     ├── SphereNotFoundError        no usable sphere in the images (none found, cut by the frame)
     ├── TooFewLightsError          too few frames gave a usable highlight
     ├── CalibrationFileError       a .dome, profile or calib.json file that cannot be read
-    │   └── LpFormatError          (calib.lp) an .lp file that cannot be read
     └── ImageReadError             an image that cannot be decoded
+
+An ``.lp`` file that cannot be read raises :class:`formats.errors.LpFormatError` (the ``.lp``
+contract lives in :mod:`formats.lp`).
 
 Per-frame problems (a frame in shadow, a highlight on the rim) are not exceptions: they are
 :class:`calib.highlight.FailedHighlight` values, so one bad frame never aborts a set.

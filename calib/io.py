@@ -1,4 +1,4 @@
-"""File input and output for calibration: image folders, lens metadata, atomic writes.
+"""File input for calibration: image folders, lazy image stacks, lens metadata, LED indices.
 
 Images are 8/16-bit PNG, JPEG, TIFF (also float), TGA, or anything else OpenCV or Pillow
 decodes; a folder is listed in plain sorted name order, as relight matches ``.lp`` lines.
@@ -14,24 +14,19 @@ Examples
 ['led-001.png', 'led-002.png']
 >>> led_indices(["led-001.png", "led-017.png"])
 [1, 17]
->>> write_bytes_atomic(folder / "a.bin", b"abc"); (folder / "a.bin").read_bytes()
-b'abc'
 """
 
 from __future__ import annotations
 
 import fnmatch
-import json
-import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from calib import _cv
 from calib.errors import CalibrationError, ImageReadError
+from formats.images import read_image as read_image_file
 
 #: File extensions read as images (lower case).
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".bmp", ".pgm", ".ppm", ".exr")
@@ -72,29 +67,17 @@ def list_images(folder, *, exclude: Sequence[str] = ()) -> list[Path]:
 
 
 def read_image(path) -> np.ndarray:
-    """Read an image with its bit depth: ``(H, W)`` or ``(H, W, C)`` RGB(A), dtype as stored.
+    """Read an image with its bit depth: ``(H, W)`` grey or ``(H, W, 3)`` RGB, dtype as stored.
+
+    The reader is :func:`formats.images.read_image` (alpha dropped); TGA and other formats
+    OpenCV lacks are decoded by Pillow.
 
     Raises
     ------
     ImageReadError
         When the file cannot be read or decoded.
     """
-    path = Path(path)
-    try:
-        image = _cv.imread(path)
-    except OSError as exc:
-        raise ImageReadError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
-    if image is None:
-        try:
-            from PIL import Image
-
-            with Image.open(path) as handle:
-                image = np.asarray(handle.convert("RGB") if handle.mode in ("P", "CMYK", "YCbCr") else handle)
-        except Exception as exc:  # Pillow raises many kinds
-            raise ImageReadError(f"{path}: cannot decode the image ({exc})") from None
-    if image.ndim == 3 and image.shape[2] == 4:
-        image = image[..., :3]
-    return image
+    return read_image_file(path, channels="stored", error=ImageReadError)
 
 
 class ImageStack(Sequence):
@@ -163,30 +146,3 @@ def led_indices(names: Sequence[str]) -> list[int]:
     if None in found or len(set(found)) != len(found):
         return list(range(len(names)))
     return found
-
-
-def write_bytes_atomic(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file renamed into place."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_json_atomic(path, document) -> None:
-    """Write a JSON document (indented, UTF-8) atomically."""
-    write_bytes_atomic(path, (json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8"))
-
-
-def stage_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to a temporary file beside ``path`` and return it (rename it to publish)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "wb") as handle:
-        handle.write(data)
-    return Path(tmp)

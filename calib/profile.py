@@ -26,7 +26,6 @@ Examples
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -34,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from calib.errors import CalibrationFileError
-from calib.io import write_json_atomic
+from formats.durable import write_json
+from formats.jsonfile import read_json
 
 FORMAT = "rtiflow-dome-profile"
 FORMAT_VERSION = 1
@@ -212,15 +212,8 @@ def _from_json(entry, source) -> DomeProfile:
 
 
 def _load(path: Path) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationFileError(f"{path}: cannot read the dome profile ({exc})") from None
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CalibrationFileError(f"{path}: not JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(document, dict) or document.get("format") != FORMAT:
+    document = read_json(path, error=CalibrationFileError, what="dome profile")
+    if document.get("format") != FORMAT:
         raise CalibrationFileError(f"{path}: not a dome profile (expected \"format\": \"{FORMAT}\")")
     if document.get("format_version") != FORMAT_VERSION:
         raise CalibrationFileError(f"{path}: unsupported profile format_version {document.get('format_version')!r}")
@@ -272,7 +265,7 @@ def add_profile_version(path: str | os.PathLike, profile: DomeProfile, *, label:
     created = profile.created or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     added = replace(profile, version=number, created=created)
     document["versions"].append(_to_json(added))
-    write_json_atomic(path, document)
+    write_json(path, document)
     return added
 
 

@@ -31,9 +31,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
-import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -42,11 +39,13 @@ import numpy as np
 from dome.errors import DevelopError, SessionError
 from dome.flatfield import flat_gain
 from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES
-from dome.recipe import _COLOR_SPACES, RECIPE, camera_white_balance, develop_frame, srgb_encode
+from dome.recipe import _COLOR_SPACES, RECIPE, camera_white_balance, develop_frame
+from formats.colour import srgb_encode
+from formats.durable import staged_folder
 from dome.session import RAW_DIR, load_session, update_session
 
 __all__ = ["DevelopResult", "RECIPE", "camera_white_balance", "develop_frame", "develop_frames",
-           "develop_session", "flat_gain", "srgb_encode", "stack_white_balance"]
+           "develop_session", "flat_gain", "stack_white_balance"]
 
 _FORMATS = {"png": ".png", "tiff": ".tiff"}
 
@@ -214,20 +213,11 @@ def develop_session(session_dir, *, workers: int = 2, wb=None, flat=None, dark: 
     if wb is None:
         wb = stack_white_balance(folder)
     out = folder / "developed"
-    work = Path(tempfile.mkdtemp(prefix=".developed-", dir=folder))
     files, shots = {}, {}
-    try:
+    with staged_folder(out, overwrite=True) as work:
         clipped = develop_frames(folder, sorted(frames), out_dir=work, wb=wb, flat=flat,
                                  dark=dark, output_color=output_color, fmt=fmt,
                                  previews=previews, workers=workers, progress=progress)
-        old = folder / ".developed-old"
-        if out.exists():
-            os.replace(out, old)
-        os.replace(work, out)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
     for led in sorted(frames):
         files[led] = out / f"led-{led:03d}{_FORMATS[fmt]}"
         shots[led] = out / "previews" / f"led-{led:03d}.jpg"

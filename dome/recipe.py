@@ -29,31 +29,16 @@ import numpy as np
 
 from dome.errors import DevelopError
 from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES
+from formats.colour import srgb_decode
+from formats.images import read_image
 
-__all__ = ["RECIPE", "camera_white_balance", "develop_frame", "srgb_encode"]
+__all__ = ["RECIPE", "camera_white_balance", "develop_frame"]
 
 #: The stack-consistent rawpy postprocess settings (white balance is added per stack).
 RECIPE = dict(gamma=(1, 1), no_auto_bright=True, adjust_maximum_thr=0.0, output_bps=16,
               user_flip=0, highlight_mode=0)
 
 _COLOR_SPACES = ("raw", "srgb")
-
-
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """Return the sRGB encoding (0..1) of linear values (clipped to 0..1).
-
-    Examples
-    --------
-    >>> [round(float(v), 4) for v in srgb_encode(np.array([0.0, 0.0031308, 0.5, 1.0]))]
-    [0.0, 0.0404, 0.7354, 1.0]
-    """
-    x = np.clip(np.asarray(linear, np.float32), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def _srgb_decode(encoded: np.ndarray) -> np.ndarray:
-    x = np.asarray(encoded, np.float32)
-    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
 
 
 def _read_raw(path: Path):
@@ -162,17 +147,10 @@ def _develop_raw_unchecked(path: Path, wb, dark_path, output_color: str) -> tupl
 
 
 def _read_image(path: Path) -> tuple[np.ndarray, bool]:
-    import cv2
-
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise DevelopError(f"{path}: not a readable image")
-    if image.ndim == 2:
-        image = np.dstack([image] * 3)
-    image = cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2RGB)
+    image = read_image(path, channels="rgb", error=DevelopError)
     if image.dtype == np.uint16 and path.suffix.lower() not in (".jpg", ".jpeg"):
         return image.astype(np.float32) / 65535.0, image.max() >= 65535
-    return _srgb_decode(image.astype(np.float32) / 255.0), False
+    return srgb_decode(image.astype(np.float32) / np.float32(255.0)), False
 
 
 def _develop_image(path: Path, dark_path) -> tuple[np.ndarray, int]:

@@ -1,4 +1,4 @@
-"""The capture session folder: session.json, the append-only journal, raw/ (DESIGN §2).
+"""The capture session folder: session.json, the append-only journal, raw/ (docs/architecture.md, "Session folder").
 
 ``session.json`` holds the settings and the state and is always replaced atomically (temporary
 file, fsync, rename). ``journal.jsonl`` is append-only, one JSON object per line, fsync'd after
@@ -32,6 +32,8 @@ import time
 from pathlib import Path
 
 from dome.errors import CaptureError, SessionError
+from formats.durable import write_json, write_new
+from formats.jsonfile import read_json
 from dome.frames import FRAME_SUFFIXES, sha256_bytes
 
 __all__ = ["FORMAT", "Journal", "SessionProgress", "frame_name", "load_session", "new_session",
@@ -50,56 +52,28 @@ def frame_name(led: int, suffix: str = ".dng") -> str:
     return f"led-{led:03d}{suffix.lower()}"
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def write_json_atomic(path, data) -> None:
-    """Write ``data`` as JSON to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(data, f, indent=1)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+    """Write ``data`` as JSON (indent 1) to ``path`` durably (:func:`formats.durable.write_json`)."""
+    write_json(path, data, indent=1)
 
 
 def store_frame(session_dir, name: str, data: bytes) -> Path:
     """Write a frame as ``raw/<name>``, durably; never replace an existing file.
 
     The bytes go to a hidden temporary file, are fsync'd and hard-linked to the final name
-    (``os.link`` fails if the name exists), so a crash leaves either nothing or the whole frame.
+    (the link fails if the name exists: :func:`formats.durable.write_new`), so a crash leaves
+    either nothing or the whole frame.
 
     Raises
     ------
     CaptureError
         ``raw/<name>`` already exists.
     """
-    raw = Path(session_dir) / RAW_DIR
-    final, tmp = raw / name, raw / f".{name}.tmp"
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+    final = Path(session_dir) / RAW_DIR / name
     try:
-        os.link(tmp, final)
+        write_new(final, data)
     except FileExistsError:
         raise CaptureError(f"{final} already exists: a captured frame is never overwritten") from None
-    finally:
-        tmp.unlink()
-    _fsync_dir(raw)
     return final
 
 
@@ -163,13 +137,9 @@ def new_session(captures_dir, *, leds, dark: bool = False, settings: dict | None
 def load_session(session_dir) -> dict:
     """Read and check ``session.json``; raise :class:`SessionError` naming the problem."""
     path = Path(session_dir) / SESSION_FILE
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SessionError(f"{path} not found: not a capture session folder") from None
-    except (OSError, ValueError) as exc:
-        raise SessionError(f"{path}: unreadable session file ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    data = read_json(path, error=SessionError, missing="not a capture session folder",
+                     what="session file")
+    if data.get("format") != FORMAT:
         raise SessionError(f"{path}: format is not {FORMAT}")
     leds = data.get("leds")
     if not isinstance(leds, list) or not leds or not all(isinstance(i, int) and i > 0 for i in leds):

@@ -30,21 +30,19 @@ Examples
 
 from __future__ import annotations
 
-import json
-import os
-from concurrent.futures import ThreadPoolExecutor
-import secrets
-import shutil
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import cv2
 import numpy as np
 from PIL import Image, ImageFile
 
-from encode.bundle_info import PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
 from encode.errors import BundleError
-from encode.info_json import format_info, parse_info
+from formats.bundle import PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
+from formats.durable import staged_folder
+from formats.images import read_image
+from formats.info_json import bundle_folder, format_info, parse_info
+from formats.info_json import read_info as formats_read_info
 
 __all__ = [
     "BundleInfo",
@@ -145,54 +143,34 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
         raise BundleError(f"{target}: exists and is not a folder")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        temp = target.parent / f".{target.name}.tmp-{secrets.token_hex(4)}"
-        temp.mkdir()
+        with staged_folder(target, overwrite=overwrite) as temp:
+            _write_planes(temp, bundle)
+            (temp / "info.json").write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise BundleError(f"{target}: cannot create the bundle folder: {exc}") from exc
-    try:
-        # Pillow releases the GIL while it encodes: two planes at a time use both cores, when
-        # their working memory fits the writer's budget.
-        buffers = threading.local()  # one RGBX buffer per writer thread, reused plane after plane
-
-        def save(j: int) -> None:
-            if getattr(buffers, "rgbx", None) is None:
-                buffers.rgbx = np.empty((bundle.info.height, bundle.info.width, 4), np.uint8)
-            _save_jpeg(
-                temp / f"plane_{j}.jpg",
-                bundle.planes[..., 3 * j : 3 * j + 3],
-                bundle.info.quality,
-                keep_rgb=bundle.info.colorspace != "rgb",
-                rgbx=buffers.rgbx,
-            )
-
-        with ThreadPoolExecutor(max_workers=writer_threads(bundle.info.width, bundle.info.height)) as pool:
-            saves = [pool.submit(save, j) for j in range(bundle.info.njpegs)]
-            for save in saves:
-                save.result()
-        (temp / "info.json").write_text(text, encoding="utf-8")
-        if target.exists():
-            old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
-            os.rename(target, old)
-            try:
-                os.rename(temp, target)
-            except OSError:
-                os.rename(old, target)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(temp, target)
-    except OSError as exc:
-        shutil.rmtree(temp, ignore_errors=True)
         raise BundleError(f"{target}: cannot write the bundle: {exc}") from exc
-    except BaseException:
-        shutil.rmtree(temp, ignore_errors=True)
-        raise
     return target
 
 
-def _folder_of(path) -> Path:
-    p = Path(path)
-    return p.parent if p.name == "info.json" and not p.is_dir() else p
+def _write_planes(folder: Path, bundle: Bundle) -> None:
+    """Write the bundle's plane JPEGs into ``folder``, two at a time when memory allows."""
+    # Pillow releases the GIL while it encodes: two planes at a time use both cores, when
+    # their working memory fits the writer's budget.
+    buffers = threading.local()  # one RGBX buffer per writer thread, reused plane after plane
+
+    def save(j: int) -> None:
+        if getattr(buffers, "rgbx", None) is None:
+            buffers.rgbx = np.empty((bundle.info.height, bundle.info.width, 4), np.uint8)
+        _save_jpeg(
+            folder / f"plane_{j}.jpg",
+            bundle.planes[..., 3 * j : 3 * j + 3],
+            bundle.info.quality,
+            keep_rgb=bundle.info.colorspace != "rgb",
+            rgbx=buffers.rgbx,
+        )
+
+    with ThreadPoolExecutor(max_workers=writer_threads(bundle.info.width, bundle.info.height)) as pool:
+        for saving in [pool.submit(save, j) for j in range(bundle.info.njpegs)]:
+            saving.result()
 
 
 def read_info(path) -> BundleInfo:
@@ -219,32 +197,16 @@ def read_info(path) -> BundleInfo:
     ...
     encode.errors.BundleError: /nonexistent/info.json: no such file
     """
-    folder = _folder_of(path)
-    source = folder / "info.json"
-    try:
-        text = source.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BundleError(f"{source}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BundleError(f"{source}: cannot read: {exc}") from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise BundleError(f"{source}: not valid JSON: {exc}") from exc
-    return parse_info(data, folder=folder, source=source)
+    return formats_read_info(path, error=BundleError)
 
 
 def _load_plane(path: Path, info: BundleInfo) -> np.ndarray:
-    """Decode one plane JPEG to RGB uint8 (libjpeg through OpenCV: no size limit, no EXIF rotation)."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except FileNotFoundError:
-        raise BundleError(f"{path}: missing plane image") from None
-    except OSError as exc:
-        raise BundleError(f"{path}: cannot read the plane image: {exc}") from exc
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
-    if image is None:
-        raise BundleError(f"{path}: cannot decode the plane image")
+    """Decode one plane JPEG to RGB uint8 (:func:`formats.images.read_image`: no EXIF rotation)."""
+    if not path.is_file():
+        raise BundleError(f"{path}: missing plane image")
+    image = read_image(path, channels="bgr", error=BundleError)  # as decoded: no channel copy
+    if image.dtype != np.uint8:
+        raise BundleError(f"{path}: plane image has {image.dtype} samples, expected 8-bit")
     if image.shape[:2] != (info.height, info.width):
         raise BundleError(
             f"{path}: plane is {image.shape[1]}x{image.shape[0]}, info.json says "
@@ -278,10 +240,10 @@ def read_bundle(path) -> Bundle:
     >>> read_bundle(folder)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    encode.errors.BundleError: .../info.json: not valid JSON: ...
+    encode.errors.BundleError: .../info.json: not valid JSON (...)
     """
     info = read_info(path)
-    folder = _folder_of(path)
+    folder = bundle_folder(path)
     planes = np.empty((info.height, info.width, 3 * info.njpegs), dtype=np.uint8)
     for j in range(info.njpegs):
         planes[..., 3 * j : 3 * j + 3] = _load_plane(folder / f"plane_{j}.jpg", info)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from encode.colour import rgb_to_ycc, ycc_to_rgb
+from formats.colour import rgb_to_ycc, ycc_to_rgb
 from encode.fit import lptm_projector, pca_projector, polynomial_projector, response_operator
 from encode.pca import mrgb_basis, mycc_basis
 from encode.quantise import (

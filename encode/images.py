@@ -22,12 +22,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from encode.colour import srgb_decode, srgb_encode
+from formats.colour import srgb_decode, srgb_encode
 from encode.errors import InputError
 from encode.probe import ImageHeader, check_images, probe_image
+from formats.images import full_scale
+from formats.images import read_image as read_image_file
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -50,36 +51,7 @@ PROFILES = ("sRGB", "RGB")
 
 def _decode(path: Path, *, bgr: bool = False) -> np.ndarray:
     """Decode a file to an RGB (or BGR) array (H, W, 3) of its stored dtype (uint8, uint16, float32)."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except FileNotFoundError:
-        raise InputError(f"{path}: image not found") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
-    if data.size < 8:
-        raise InputError(f"{path}: empty or truncated file, not an image")
-    if data[0] == 0xFF and data[1] == 0xD8:
-        raw = data.tobytes()
-        if raw.rfind(b"\xff\xd9") < raw.rfind(b"\xff\xda"):
-            raise InputError(f"{path}: truncated JPEG (no end-of-image marker after the last scan)")
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise InputError(f"{path}: corrupt or unreadable image (cannot decode it)")
-    channels = 1 if image.ndim == 2 else image.shape[2]
-    conversions = {
-        (1, False): cv2.COLOR_GRAY2RGB,
-        (1, True): cv2.COLOR_GRAY2BGR,
-        (3, False): cv2.COLOR_BGR2RGB,
-        (4, False): cv2.COLOR_BGRA2RGB,
-        (4, True): cv2.COLOR_BGRA2BGR,
-    }
-    if channels not in (1, 3, 4):
-        raise InputError(f"{path}: {channels} channels, expected grey, RGB or RGBA")
-    if (channels, bgr) in conversions:
-        image = cv2.cvtColor(image, conversions[channels, bgr])
-    if image.dtype not in (np.uint8, np.uint16, np.float32):
-        raise InputError(f"{path}: unsupported sample type {image.dtype}")
-    return image
+    return read_image_file(path, channels="bgr" if bgr else "rgb", error=InputError)
 
 
 def _is_linear(dtype, space: str) -> bool:
@@ -125,8 +97,7 @@ def read_image(path, *, space: str = "auto") -> np.ndarray:
     _check_options(space)
     path = Path(path)
     image = _decode(path)
-    full = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(image.dtype, 1.0)
-    values = image.astype(np.float64) / full
+    values = image.astype(np.float64) / full_scale(image.dtype)
     if _is_linear(image.dtype, space):
         values = srgb_encode(values)
     return (values * 255.0).astype(np.float32)

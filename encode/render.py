@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from encode.bundle import PCA_TYPES, Bundle, BundleInfo
-from encode.colour import ycc_to_rgb
+from formats.colour import ycc_to_rgb
 from encode.errors import BundleError
 from encode.quantise import dequantise_basis
 from encode.weights import (

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import secrets
 from pathlib import Path
 
 import cv2
@@ -29,6 +27,7 @@ import numpy as np
 
 from encode.errors import EncodeError
 from encode.render import render, to_uint8
+from formats.durable import write_bytes
 
 __all__ = ["error_map", "draw_report", "write_report", "write_quality_json", "quality_table"]
 
@@ -228,14 +227,11 @@ def draw_report(result: dict, *, worst_error=None, title: str | None = None) -> 
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}")
     try:
-        temp.write_bytes(data)
-        os.replace(temp, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes(path, data)
     except OSError as exc:
-        temp.unlink(missing_ok=True)
-        raise EncodeError(f"{path}: cannot write: {exc}") from exc
+        raise EncodeError(f"{path}: cannot write: {exc.strerror or exc}") from None
 
 
 def write_report(path, result: dict, *, worst_error=None, title: str | None = None) -> Path:

@@ -6,8 +6,8 @@ basis of the right size for the PCA types, and every plane image present, decoda
 size ``info.json`` announces (flat ``plane_N.jpg`` or DeepZoom ``plane_N.dzi`` pyramids). A
 problem raises :class:`~publish.errors.BundleCheckError` naming the file.
 
-The bundle's ``info.json`` is read as plain JSON (publish does not import ``encode``); the keys
-are those of the reference ``relight-format.md`` §1.2.
+The bundle's ``info.json`` is checked against the one bundle schema, :mod:`formats.bundle` (the
+keys of the reference ``relight-format.md`` §1.2), that the encoder writes too.
 
 Examples
 --------
@@ -26,44 +26,24 @@ publish.errors.BundleCheckError: .../plane_0.jpg: missing plane image
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from PIL import Image
 
+from formats.bundle import PCA_TYPES, BundleInfo
+from formats.info_json import bundle_folder, parse_info
+from formats.jsonfile import read_json
 from publish.errors import BundleCheckError
 from publish.tiles import deepzoom_levels
 
-__all__ = ["BundleSummary", "check_bundle", "read_dzi", "jpeg_count", "VIEWER_TYPES"]
-
-#: Types and colorspaces the rtiflow viewer renders, with the plane counts each allows
-#: (``None``: any count). Legacy ``ycc`` (yptm/yhsh) is not among them (reference §2.8).
-VIEWER_TYPES = {
-    "ptm": {"rgb": (9, 18), "lrgb": (6, 9)},
-    "hsh": {"rgb": (12, 27), "lrgb": (7, 12)},
-    "sh": {"rgb": (12, 27)},
-    "rbf": {"mrgb": None, "mycc": None},
-    "bilinear": {"mrgb": None, "mycc": None},
-}
+__all__ = ["BundleSummary", "check_bundle", "read_dzi"]
 
 #: Optional normals images a bundle may carry, in the order they are looked for.
 NORMALS_NAMES = ("normals.jpg", "normals.png", "normals.dzi")
 
 DZI_NAMESPACE = "http://schemas.microsoft.com/deepzoom/2008"
-
-
-def jpeg_count(nplanes: int) -> int:
-    """Return the number of plane images for ``nplanes`` coefficient planes, ``⌈nplanes/3⌉``.
-
-    Examples
-    --------
-    >>> jpeg_count(18), jpeg_count(10)
-    (6, 4)
-    """
-    return (int(nplanes) + 2) // 3
 
 
 @dataclass
@@ -112,125 +92,25 @@ def _fail(path: Path, message: str) -> BundleCheckError:
     return BundleCheckError(f"{path}: {message}")
 
 
-def _positive_int(data: dict, key: str, source: Path, *, minimum: int = 1) -> int:
-    value = data.get(key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
-        raise _fail(source, f"{key!r} must be an integer, got {value!r}")
-    if value < minimum:
-        raise _fail(source, f"{key!r} must be at least {minimum}, got {value!r}")
-    return int(value)
+def _check_info(folder: Path) -> tuple[dict, BundleInfo, bool, list[str]]:
+    """Read and check ``info.json`` against the bundle schema (:mod:`formats.bundle`).
 
-
-def _numbers(value, key: str, source: Path, length: int) -> list:
-    if not isinstance(value, list) or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    ):
-        raise _fail(source, f"{key!r} must be a list of finite numbers")
-    if len(value) != length:
-        raise _fail(source, f"{key!r} has {len(value)} values, expected {length}")
-    return value
-
-
-def _read_info(folder: Path) -> dict:
+    Returns the parsed JSON (with a legacy ``materials.bin`` basis put inline), the decoded
+    info, whether the basis was inlined, and notes for the curator.
+    """
     source = folder / "info.json"
-    try:
-        text = source.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise _fail(source, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise _fail(source, f"cannot read: {exc}") from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise _fail(source, f"not valid JSON: {exc}") from exc
-    if not isinstance(data, dict):
-        raise _fail(source, "the top level must be a JSON object")
-    return data
-
-
-def _check_basis(data: dict, folder: Path, source: Path, size: int) -> bool:
-    """Check the PCA basis; put a legacy ``materials.bin`` inline. Return True if inlined."""
-    if "basis" in data:
-        raw = data["basis"]
-        if not isinstance(raw, list) or not all(
-            isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in raw
-        ):
-            raise _fail(source, "'basis' must be a list of integers 0..255")
-        if len(raw) != size:
-            raise _fail(source, f"'basis' has {len(raw)} values, expected {size}")
-        return False
-    legacy = folder / "materials.bin"
-    if not legacy.is_file():
-        raise _fail(source, "no 'basis' and no materials.bin beside it")
-    raw = legacy.read_bytes()
-    if len(raw) != size:
-        raise _fail(legacy, f"has {len(raw)} bytes, expected {size}")
-    data["basis"] = list(raw)
-    return True
-
-
-def _check_info(data: dict, folder: Path) -> tuple[int, int, int, bool, list[str]]:
-    """Validate the fields of ``info.json``; return (width, height, nplanes, inlined, notes)."""
-    source = folder / "info.json"
+    data = read_json(source, error=BundleCheckError, what="info.json")
+    info = parse_info(data, folder=folder, source=source, error=BundleCheckError)
     notes = []
-    width = _positive_int(data, "width", source)
-    height = _positive_int(data, "height", source)
-    kind = data.get("type")
-    if kind not in VIEWER_TYPES:
-        raise _fail(source, f"type {kind!r} is not one the viewer renders ({', '.join(VIEWER_TYPES)})")
-    colorspace = data.get("colorspace")
-    if colorspace not in VIEWER_TYPES[kind]:
-        allowed = ", ".join(VIEWER_TYPES[kind])
-        raise _fail(source, f"colorspace {colorspace!r} is not valid for type {kind!r} ({allowed})")
-    if colorspace == "mycc":
-        ycc = data.get("yccplanes")
-        if (
-            not isinstance(ycc, list)
-            or len(ycc) != 3
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ycc)
-            or ycc[1] != ycc[2]
-            or ycc[0] < ycc[1]
-        ):
-            raise _fail(source, f"'yccplanes' must be [ny, nc, nc] with ny >= nc, got {ycc!r}")
-        nplanes = sum(ycc)
-    else:
-        nplanes = _positive_int(data, "nplanes", source)
-    allowed = VIEWER_TYPES[kind][colorspace]
-    if allowed is not None and nplanes not in allowed:
-        counts = " or ".join(map(str, allowed))
-        raise _fail(source, f"{kind}/{colorspace} needs {counts} planes, got {nplanes}")
-    if nplanes % 3 and colorspace in ("mrgb", "mycc"):
-        notes.append(f"{nplanes} planes is not a multiple of 3; OpenLIME expects multiples of 3")
-    materials = data.get("materials")
-    if not isinstance(materials, list) or not materials or not isinstance(materials[0], dict):
-        raise _fail(source, "'materials' must be a list holding one object")
-    material = materials[0]
-    for key in ("scale", "bias"):
-        _numbers(material.get(key), f"materials[0].{key}", source, nplanes)
-    lights = data.get("lights", [])
-    if not isinstance(lights, list) or len(lights) % 3:
-        raise _fail(source, "'lights' must be a flat list of x, y, z triples")
-    _numbers(lights, "lights", source, len(lights))
-    inlined = False
-    if kind in ("rbf", "bilinear"):
-        _numbers(material.get("range"), "materials[0].range", source, nplanes)
-        if any(v == 0 for v in material["range"]):
-            raise _fail(source, "'materials[0].range' must not hold zeros")
-        if kind == "rbf":
-            ndim = len(lights) // 3
-            if ndim == 0:
-                raise _fail(source, "an rbf bundle needs its 'lights'")
-            sigma = data.get("sigma")
-            if sigma is None:
-                notes.append("no 'sigma': the viewer falls back to OpenLIME's adaptive RBF kernel")
-            elif isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not sigma > 0:
-                raise _fail(source, f"'sigma' must be a positive number, got {sigma!r}")
-        else:
-            ndim = _positive_int(data, "resolution", source, minimum=2) ** 2
-        inlined = _check_basis(data, folder, source, (nplanes + 1) * ndim * 3)
-        if inlined:
-            notes.append("the basis was read from materials.bin and put inline in info.json")
-    return width, height, nplanes, inlined, notes
+    if info.nplanes % 3 and info.colorspace in ("mrgb", "mycc"):
+        notes.append(f"{info.nplanes} planes is not a multiple of 3; OpenLIME expects multiples of 3")
+    if info.type == "rbf" and info.sigma is None:
+        notes.append("no 'sigma': the viewer falls back to OpenLIME's adaptive RBF kernel")
+    inlined = info.type in PCA_TYPES and "basis" not in data
+    if inlined:
+        data["basis"] = info.basis.ravel().tolist()
+        notes.append("the basis was read from materials.bin and put inline in info.json")
+    return data, info, inlined, notes
 
 
 @contextlib.contextmanager
@@ -357,12 +237,9 @@ def check_bundle(path) -> BundleSummary:
     ...
     publish.errors.BundleCheckError: /nonexistent/info.json: no such file
     """
-    folder = Path(path)
-    if folder.name == "info.json" and folder.is_file():
-        folder = folder.parent
-    data = _read_info(folder)
-    width, height, nplanes, inlined, notes = _check_info(data, folder)
-    njpegs = jpeg_count(nplanes)
+    folder = bundle_folder(path)
+    data, info, inlined, notes = _check_info(folder)
+    width, height, nplanes, njpegs = info.width, info.height, info.nplanes, info.njpegs
     if (folder / "plane_0.jpg").exists() or not (folder / "plane_0.dzi").exists():
         layout = "image"
         planes = [f"plane_{j}.jpg" for j in range(njpegs)]

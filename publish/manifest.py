@@ -19,9 +19,11 @@ Examples
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from pathlib import Path
+
+from formats.durable import write_json
+from formats.jsonfile import read_json
 
 __all__ = ["MANIFEST_NAME", "sha256_file", "build_manifest", "write_manifest", "read_manifest", "verify_manifest"]
 
@@ -82,27 +84,18 @@ def build_manifest(folder, **fields) -> dict:
 
 
 def write_manifest(folder, **fields) -> dict:
-    """Write ``folder/manifest.json`` (temporary name, fsync, rename) and return it."""
+    """Write ``folder/manifest.json`` durably (:func:`formats.durable.write_json`); return it."""
     folder = Path(folder)
     manifest = build_manifest(folder, **fields)
-    temp = folder / f".{MANIFEST_NAME}.tmp"
-    with open(temp, "w", encoding="utf-8") as handle:
-        json.dump(manifest, handle, indent=1, sort_keys=False)
-        handle.write("\n")
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temp, folder / MANIFEST_NAME)
+    write_json(folder / MANIFEST_NAME, manifest, indent=1)
     return manifest
 
 
 def read_manifest(folder) -> dict:
     """Read ``folder/manifest.json``; raise ``ValueError`` if it is missing or not a manifest."""
     path = Path(folder) / MANIFEST_NAME
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable manifest: {exc}") from exc
-    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT or not isinstance(data.get("files"), dict):
+    data = read_json(path, error=ValueError, what="manifest")
+    if data.get("format") != MANIFEST_FORMAT or not isinstance(data.get("files"), dict):
         raise ValueError(f"{path}: not an rtiflow manifest")
     return data
 

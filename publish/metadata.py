@@ -13,11 +13,11 @@ Examples
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Mapping
 from pathlib import Path
 
+from formats.jsonfile import read_json
 from publish.errors import MetadataError
 
 __all__ = ["FIELDS", "normalise_metadata", "read_metadata"]
@@ -127,14 +127,5 @@ def read_metadata(path) -> dict[str, str]:
     publish.errors.MetadataError: /nonexistent/meta.json: no such file
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MetadataError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MetadataError(f"{path}: cannot read: {exc}") from exc
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MetadataError(f"{path}: not valid JSON: {exc}") from exc
+    data = read_json(path, error=MetadataError, what="metadata file")
     return normalise_metadata(data, source=str(path))

@@ -53,7 +53,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from publish._fs import fsync_path, fsync_tree, locked
+from formats.durable import fsync_path, fsync_tree
+from publish._fs import locked
 from publish.assets import copy_viewer
 from publish.bundle import BundleSummary, check_bundle
 from publish.errors import PublishError, SiteError

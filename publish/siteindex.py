@@ -23,7 +23,7 @@ import re
 import urllib.parse
 from pathlib import Path
 
-from publish._fs import atomic_write
+from formats.durable import write_bytes
 from publish.assets import site_files
 from publish.manifest import read_manifest
 
@@ -140,8 +140,8 @@ def write_site_index(site_dir, *, title: str = "Relightable images") -> Path:
     site = Path(site_dir)
     site.mkdir(parents=True, exist_ok=True)
     for source in site_files():
-        atomic_write(site / source.name, source.read_bytes())
+        write_bytes(site / source.name, source.read_bytes())
     page = render_site_index(list_objects(site), title=title)
     target = site / "index.html"
-    atomic_write(target, page.encode("utf-8"))
+    write_bytes(target, page.encode("utf-8"))
     return target

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.lp import read_lp
+from formats.lp import read_lp
 from flows.cli import main
 
 

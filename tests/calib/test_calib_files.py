@@ -1,4 +1,4 @@
-""".lp, .dome and dome-profile files: round trips, malformed files, versions never overwritten."""
+""".dome and dome-profile files: round trips, malformed files, versions never overwritten."""
 
 import json
 
@@ -6,49 +6,10 @@ import numpy as np
 import pytest
 
 from calib.dome import DomeFile, parse_dome, read_dome, spherical_positions, write_dome
-from calib.errors import CalibrationError, CalibrationFileError
-from calib.lp import LpFormatError, format_lp, parse_lp, read_lp, write_lp
+from calib.errors import CalibrationFileError
 from calib.profile import DomeProfile, add_profile_version, profile_versions, read_profile
 
 DIRECTIONS = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [-0.3, 0.4, np.sqrt(0.75)]])
-
-
-# ----------------------------------------------------------------------------- .lp
-
-
-def test_lp_round_trip_keeps_names_with_spaces(tmp_path):
-    names = ["led 001.png", "sub/led-002.png", "led-003.png"]
-    write_lp(tmp_path / "a.lp", names, DIRECTIONS * 3)
-    back = read_lp(tmp_path / "a.lp")
-    assert list(back.names) == names
-    assert back.directions == pytest.approx(DIRECTIONS)
-    assert not list(tmp_path.glob(".a.lp.*"))  # no temporary left behind
-
-
-@pytest.mark.parametrize(
-    "text,message",
-    [
-        ("", "empty"),
-        ("two\na 0 0 1\n", "number of lights"),
-        ("0\n", "positive"),
-        ("2\na 0 0 1\n", "announces 2"),
-        ("1\na 0 0\n", "filename x y z"),
-        ("1\na 0 0 0\n", "no direction"),
-        ("2\na 0 0 1\na 0 1 1\n", "listed twice"),
-    ],
-)
-def test_lp_malformed_files_name_the_problem(text, message):
-    with pytest.raises(LpFormatError, match=message) as info:
-        parse_lp(text, source="bad.lp")
-    assert str(info.value).startswith("bad.lp")
-    assert isinstance(info.value, CalibrationFileError) and isinstance(info.value, CalibrationError)
-
-
-def test_lp_unreadable_file(tmp_path):
-    with pytest.raises(LpFormatError, match="cannot read"):
-        read_lp(tmp_path / "missing.lp")
-    with pytest.raises(ValueError, match="same length"):
-        format_lp(["a"], DIRECTIONS)
 
 
 # ----------------------------------------------------------------------------- .dome
@@ -81,7 +42,7 @@ def test_dome_reads_relight_files_without_optional_keys():
 @pytest.mark.parametrize(
     "text,message",
     [
-        ("not json", "not JSON"),
+        ("not json", "not valid JSON"),
         ("[1, 2]", "JSON object"),
         ('{"lightConfiguration": "laser"}', "lightConfiguration"),
         ('{"directions": {"x": 1}}', "must be a list"),
@@ -135,7 +96,7 @@ def test_a_broken_profile_file_is_left_untouched(tmp_path):
         read_profile(path)
     path.write_text("{broken")
     before = path.read_bytes()
-    with pytest.raises(CalibrationFileError, match="not JSON"):
+    with pytest.raises(CalibrationFileError, match="not valid JSON"):
         add_profile_version(path, _profile())
     assert path.read_bytes() == before
 

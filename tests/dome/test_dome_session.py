@@ -33,7 +33,7 @@ def test_bad_session_files(tmp_path):
     with pytest.raises(SessionError, match="not a capture session"):
         load_session(tmp_path)
     (tmp_path / "session.json").write_text("{broken")
-    with pytest.raises(SessionError, match="unreadable"):
+    with pytest.raises(SessionError, match="not valid JSON"):
         load_session(tmp_path)
     write_json_atomic(tmp_path / "session.json", {"format": "other"})
     with pytest.raises(SessionError, match="format"):

@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from encode.bundle import Bundle, BundleInfo, jpeg_count
-from encode.colour import ycc_to_rgb
+from formats.colour import ycc_to_rgb
 from encode.quantise import coefficient_range, dequantise_basis, quantise_basis, quantise_planes, scale_bias
 from encode.weights import bilinear_weights, hsh_weights, octahedral_directions, rbf_weights
 

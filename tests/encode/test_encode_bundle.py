@@ -233,7 +233,7 @@ def _edit_info(folder: Path, change) -> None:
         (lambda f: (f / "info.json").write_text("{nope"), "info.json", "not valid JSON"),
         (lambda f: (f / "info.json").write_text("[1, 2]"), "info.json", "JSON object"),
         (lambda f: (f / "plane_1.jpg").unlink(), "plane_1.jpg", "missing plane image"),
-        (lambda f: (f / "plane_2.jpg").write_bytes(b"garbage"), "plane_2.jpg", "cannot decode"),
+        (lambda f: (f / "plane_2.jpg").write_bytes(b"garbage bytes, not a JPEG"), "plane_2.jpg", "cannot decode"),
         (lambda f: _small_plane(f), "plane_0.jpg", "plane is 8x4, info.json says 56x40"),
         (lambda f: _edit_info(f, lambda d: d.update(type="neural")), "info.json", "unknown type 'neural'"),
         (lambda f: _edit_info(f, lambda d: d["basis"].pop()), "info.json", "'basis' has"),

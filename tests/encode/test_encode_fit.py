@@ -7,7 +7,7 @@ import functools
 import numpy as np
 import pytest
 
-from encode.colour import rgb_to_ycc
+from formats.colour import rgb_to_ycc
 from encode.fit import (
     LinearProjector,
     as_float_pixels,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from encode.colour import srgb_encode
+from formats.colour import srgb_encode
 from encode.errors import InputError
 from encode.images import list_images, match_images, read_image, read_image_uint8
 from encode.probe import ImageHeader, check_images, probe_image

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.errors import CalibrationError
-from calib.lp import read_lp
+from formats.errors import LpFormatError
+from formats.lp import read_lp
 from encode.encoder import encode_folder_to
 from encode.errors import EncodeError, InputError
 from encode.images import match_images
@@ -58,8 +58,8 @@ def test_mixed_formats_of_one_depth_encode(tmp_path):
 
 CASES = {
     "zero-vector": (lambda f: (f / "dirs.lp").write_text((f / "dirs.lp").read_text().replace(
-        (f / "dirs.lp").read_text().splitlines()[3], "im02.png 0 0 0")), CalibrationError, "dirs.lp:4: light vector"),
-    "bad-lp-line": (lambda f: (f / "dirs.lp").write_text("10\nim00.png 1 2\n"), CalibrationError, "dirs.lp"),
+        (f / "dirs.lp").read_text().splitlines()[3], "im02.png 0 0 0")), LpFormatError, "dirs.lp:4: light vector"),
+    "bad-lp-line": (lambda f: (f / "dirs.lp").write_text("10\nim00.png 1 2\n"), LpFormatError, "dirs.lp"),
     "missing": (lambda f: (f / "im03.png").unlink(), InputError, "im03.png: image listed in dirs.lp not found"),
     "garbage": (lambda f: (f / "im04.png").write_bytes(b"\x00" * 100), InputError, "im04.png: not a JPEG, PNG or TIFF"),
     "empty-file": (lambda f: (f / "im05.png").write_bytes(b""), InputError, "im05.png: empty file"),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from encode.colour import rgb_to_ycc, srgb_decode, srgb_encode, ycc_to_rgb
+from formats.colour import rgb_to_ycc, srgb_decode, srgb_encode, ycc_to_rgb
 from encode.quantise import (
     coefficient_range,
     dequantise_basis,

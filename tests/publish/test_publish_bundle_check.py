@@ -49,14 +49,15 @@ def test_missing_info_and_bad_json_name_the_file(tmp_path):
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda i: i.update(type="dmd"), "type 'dmd' is not one the viewer renders"),
+        (lambda i: i.update(type="dmd"), "unknown type 'dmd'"),
         (lambda i: i.update(colorspace="ycc"), "colorspace 'ycc' is not valid for type 'rbf'"),
-        (lambda i: i.update(width=0), "'width' must be at least 1"),
-        (lambda i: i["materials"][0]["scale"].pop(), "'materials\\[0\\].scale' has 8 values, expected 9"),
-        (lambda i: i["materials"][0].pop("range"), "materials\\[0\\].range' must be a list"),
+        (lambda i: i.update(width=0), "width must be a positive integer, got 0"),
+        (lambda i: i["materials"][0]["scale"].pop(), "materials scale must have 9 entries, got 8"),
+        (lambda i: i["materials"][0].pop("range"), "materials range must have 9 entries, got none"),
         (lambda i: i["basis"].pop(), "'basis' has .* values, expected"),
-        (lambda i: i.update(sigma=-1), "'sigma' must be a positive number"),
-        (lambda i: i.update(lights=[0.1, 0.2]), "'lights' must be a flat list of x, y, z triples"),
+        (lambda i: i.update(sigma=-1), "sigma must be a positive number"),
+        (lambda i: i.update(lights=[0.1, 0.2]), "'lights' has 2 numbers, not a multiple of 3"),
+        (lambda i: i["materials"][0]["scale"].__setitem__(0, "x"), "'scale' must be a list of numbers"),
     ],
 )
 def test_inconsistent_info_is_refused(copy_of, change, message):

@@ -1,6 +1,6 @@
 """The text of ``info.json``: relight's layout out, any relight version's fields in.
 
-:func:`format_info` writes the keys in relight's order (``RtiBuilder::saveJSON``) with floats
+:func:`read_info` reads a bundle folder's ``info.json``; :func:`format_info` writes the keys in relight's order (``RtiBuilder::saveJSON``) with floats
 that read back exactly; :func:`parse_info` decodes any relight ``info.json``, including the
 older ones (shared ``scale``, ``sigma`` on every type, no ``quality``/``colorprofile``, the basis
 in ``materials.bin`` beside it).
@@ -8,7 +8,7 @@ in ``materials.bin`` beside it).
 Examples
 --------
 >>> import numpy as np
->>> from encode.bundle_info import BundleInfo
+>>> from formats.bundle import BundleInfo
 >>> info = BundleInfo(type="ptm", colorspace="rgb", width=2, height=1, nplanes=9,
 ...                   scale=np.full(9, 0.1), bias=np.zeros(9), lights=np.zeros((0, 3)))
 >>> text = format_info(info)
@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from encode.bundle_info import PCA_TYPES, TYPES, BundleInfo, check_info
-from encode.errors import BundleError
+from formats.bundle import PCA_TYPES, TYPES, BundleInfo, check_info
+from formats.errors import BundleFormatError
+from formats.jsonfile import read_json
 
-__all__ = ["format_info", "parse_info"]
+__all__ = ["format_info", "parse_info", "read_info", "bundle_folder"]
 
 
 def _num(value) -> str:
@@ -99,42 +100,45 @@ def format_info(info: BundleInfo) -> str:
     return "\n".join(out) + "\n"
 
 
-def _int_field(data: dict, key: str, source: Path, *, default=None):
+def _int_field(data: dict, key: str, source: Path, error, *, default=None):
     value = data.get(key, default)
     if value is None:
-        raise BundleError(f"{source}: missing {key!r}")
+        raise error(f"{source}: missing {key!r}")
     if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
-        raise BundleError(f"{source}: {key!r} must be an integer, got {value!r}")
+        raise error(f"{source}: {key!r} must be an integer, got {value!r}")
     return int(value)
 
 
-def _float_list(value, key: str, source: Path) -> np.ndarray:
+def _float_list(value, key: str, source: Path, error) -> np.ndarray:
     if not isinstance(value, list) or not all(
         isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
     ):
-        raise BundleError(f"{source}: {key!r} must be a list of numbers")
+        raise error(f"{source}: {key!r} must be a list of numbers")
     return np.asarray(value, dtype=np.float64)
 
 
-def _read_basis(data: dict, folder: Path, source: Path, size: int) -> np.ndarray:
+def _read_basis(data: dict, folder: Path, source: Path, size: int, error) -> np.ndarray:
     if "basis" in data:
         raw = data["basis"]
         if not isinstance(raw, list) or not all(isinstance(v, int) and 0 <= v <= 255 for v in raw):
-            raise BundleError(f"{source}: 'basis' must be a list of integers 0..255")
+            raise error(f"{source}: 'basis' must be a list of integers 0..255")
         if len(raw) != size:
-            raise BundleError(f"{source}: 'basis' has {len(raw)} values, expected {size}")
+            raise error(f"{source}: 'basis' has {len(raw)} values, expected {size}")
         return np.asarray(raw, dtype=np.uint8)
     legacy = folder / "materials.bin"
     if not legacy.is_file():
-        raise BundleError(f"{source}: no 'basis' and no materials.bin beside it")
+        raise error(f"{source}: no 'basis' and no materials.bin beside it")
     raw = np.fromfile(legacy, dtype=np.uint8)
     if raw.size != size:
-        raise BundleError(f"{legacy}: has {raw.size} bytes, expected {size}")
+        raise error(f"{legacy}: has {raw.size} bytes, expected {size}")
     return raw
 
 
-def parse_info(data, *, folder, source=None) -> BundleInfo:
+def parse_info(data, *, folder, source=None, error: type[Exception] = BundleFormatError) -> BundleInfo:
     """Decode the parsed JSON of an ``info.json`` (``folder`` is where ``materials.bin`` would be).
+
+    Every problem raises ``error`` (a library passes its own type) with a message that names
+    ``source`` (default ``folder/info.json``) and the field.
 
     Examples
     --------
@@ -146,70 +150,104 @@ def parse_info(data, *, folder, source=None) -> BundleInfo:
     folder = Path(folder)
     source = Path(source) if source is not None else folder / "info.json"
     if not isinstance(data, dict):
-        raise BundleError(f"{source}: the top level must be a JSON object")
+        raise error(f"{source}: the top level must be a JSON object")
     kind = data.get("type")
     if kind not in TYPES:
-        raise BundleError(f"{source}: unknown type {kind!r} (expected one of {', '.join(TYPES)})")
+        raise error(f"{source}: unknown type {kind!r} (expected one of {', '.join(TYPES)})")
     colorspace = data.get("colorspace")
     if not isinstance(colorspace, str):
-        raise BundleError(f"{source}: missing 'colorspace'")
-    width = _int_field(data, "width", source)
-    height = _int_field(data, "height", source)
+        raise error(f"{source}: missing 'colorspace'")
+    width = _int_field(data, "width", source, error)
+    height = _int_field(data, "height", source, error)
     ycc = None
     if "yccplanes" in data:
         raw = data["yccplanes"]
         if not isinstance(raw, list) or len(raw) != 3 or not all(isinstance(v, int) for v in raw):
-            raise BundleError(f"{source}: 'yccplanes' must be [ny, nc, nc]")
+            raise error(f"{source}: 'yccplanes' must be [ny, nc, nc]")
         ycc = tuple(raw)
         nplanes = sum(ycc)
     else:
-        nplanes = _int_field(data, "nplanes", source)
+        nplanes = _int_field(data, "nplanes", source, error)
     materials = data.get("materials")
     if not isinstance(materials, list) or not materials or not isinstance(materials[0], dict):
-        raise BundleError(f"{source}: 'materials' must be a list holding one object")
+        raise error(f"{source}: 'materials' must be a list holding one object")
     material = materials[0]
     for key in ("scale", "bias"):
         if key not in material:
-            raise BundleError(f"{source}: materials[0] has no {key!r}")
-    lights = _float_list(data.get("lights", []), "lights", source)
+            raise error(f"{source}: materials[0] has no {key!r}")
+    lights = _float_list(data.get("lights", []), "lights", source, error)
     if lights.size % 3:
-        raise BundleError(f"{source}: 'lights' has {lights.size} numbers, not a multiple of 3")
+        raise error(f"{source}: 'lights' has {lights.size} numbers, not a multiple of 3")
     lights = lights.reshape(-1, 3)
     sigma = data.get("sigma")
     if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))):
-        raise BundleError(f"{source}: 'sigma' must be a number, got {sigma!r}")
-    resolution = _int_field(data, "resolution", source) if "resolution" in data else None
+        raise error(f"{source}: 'sigma' must be a number, got {sigma!r}")
+    resolution = _int_field(data, "resolution", source, error) if "resolution" in data else None
     extra = data.get("rtiflow", {})
     if not isinstance(extra, dict):
-        raise BundleError(f"{source}: 'rtiflow' must be an object")
+        raise error(f"{source}: 'rtiflow' must be an object")
     info = BundleInfo(
         type=kind,
         colorspace=colorspace,
         width=width,
         height=height,
         nplanes=nplanes,
-        scale=_float_list(material["scale"], "scale", source),
-        bias=_float_list(material["bias"], "bias", source),
+        scale=_float_list(material["scale"], "scale", source, error),
+        bias=_float_list(material["bias"], "bias", source, error),
         lights=lights,
-        range=_float_list(material["range"], "range", source) if "range" in material else None,
+        range=_float_list(material["range"], "range", source, error) if "range" in material else None,
         sigma=None if sigma is None else float(sigma),
         resolution=resolution,
         yccplanes=ycc,
-        quality=_int_field(data, "quality", source, default=95),
+        quality=_int_field(data, "quality", source, error, default=95),
         colorprofile=str(data.get("colorprofile", "sRGB")),
         extra=extra,
         pixel_size_mm=float(data["pixelSizeInMM"]) if data.get("pixelSizeInMM") else None,
     )
     if kind in PCA_TYPES:
         if kind == "bilinear" and resolution is None:
-            raise BundleError(f"{source}: bilinear bundle has no 'resolution'")
+            raise error(f"{source}: bilinear bundle has no 'resolution'")
         if kind == "rbf" and lights.shape[0] == 0:
-            raise BundleError(f"{source}: rbf bundle has no 'lights'")
+            raise error(f"{source}: rbf bundle has no 'lights'")
         ndim = info.ndim
-        flat = _read_basis(data, folder, source, (nplanes + 1) * ndim * 3)
+        flat = _read_basis(data, folder, source, (nplanes + 1) * ndim * 3, error)
         info.basis = flat.reshape(nplanes + 1, ndim, 3)
     try:
         check_info(info)
     except ValueError as exc:
-        raise BundleError(f"{source}: {exc}") from exc
+        raise error(f"{source}: {exc}") from exc
     return info
+
+
+def bundle_folder(path) -> Path:
+    """Return the bundle folder of ``path``: the folder itself, or the folder of its ``info.json``."""
+    path = Path(path)
+    return path.parent if path.name == "info.json" and path.is_file() else path
+
+
+def read_info(path, *, error: type[Exception] = BundleFormatError) -> BundleInfo:
+    """Read and check a bundle's ``info.json``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bundle folder, or its ``info.json``.
+    error : exception class, optional
+        What to raise (a library passes its own type).
+
+    Raises
+    ------
+    error
+        Naming ``info.json`` (or ``materials.bin``) and the problem.
+
+    Examples
+    --------
+    >>> read_info("/nonexistent")
+    Traceback (most recent call last):
+    ...
+    formats.errors.BundleFormatError: /nonexistent/info.json: no such file
+    """
+    folder = bundle_folder(path)
+    source = folder / "info.json"
+    data = read_json(source, error=error, what="info.json")
+    return parse_info(data, folder=folder, source=source, error=error)

@@ -19,7 +19,7 @@ Examples
 ('img 01.jpg', 'img 02.jpg')
 >>> lights.directions.round(3).tolist()
 [[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]]
->>> write_lp(folder / "copy.lp", lights.names, lights.vectors)
+>>> _ = write_lp(folder / "copy.lp", lights.names, lights.vectors)
 >>> read_lp(folder / "copy.lp").names == lights.names
 True
 """
@@ -28,23 +28,19 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from calib.errors import CalibrationFileError
+from formats.durable import write_text
+from formats.errors import LpFormatError
 
 _NUMBER = r"[-+]?(?:\d+(?:[.,]\d*)?|[.,]\d+)(?:[eE][-+]?\d+)?"
 _LINE = re.compile(rf"^(?P<name>.*?\S)\s+(?P<x>{_NUMBER})\s+(?P<y>{_NUMBER})\s+(?P<z>{_NUMBER})\s*$")
 
 #: Vectors shorter than this cannot give a direction.
 MIN_NORM = 1e-6
-
-
-class LpFormatError(CalibrationFileError):
-    """An ``.lp`` file that cannot be read: the message names the file, the line and the problem."""
 
 
 @dataclass(frozen=True)
@@ -159,15 +155,6 @@ def format_lp(names, vectors) -> str:
     return "\n".join([str(len(names)), *rows]) + "\n"
 
 
-def write_lp(path: str | os.PathLike, names, vectors) -> None:
-    """Write an ``.lp`` file atomically (a temporary file renamed into place)."""
-    path = Path(path)
-    text = format_lp(names, vectors)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def write_lp(path: str | os.PathLike, names, vectors) -> Path:
+    """Write an ``.lp`` file atomically and durably (:mod:`formats.durable`); return its path."""
+    return write_text(path, format_lp(names, vectors))

@@ -1,7 +1,8 @@
-"""What a relight bundle holds, in memory: :class:`BundleInfo` and :class:`Bundle`, and their checks.
+"""The relight bundle schema: types, plane counts, :class:`BundleInfo` and :class:`Bundle`, their checks.
 
-The file side lives in :mod:`encode.info_json` (``info.json`` text) and :mod:`encode.bundle`
-(folders, plane JPEGs); import these names from :mod:`encode.bundle`.
+This is the one definition of what a bundle may hold; the encoder writes it, the publisher
+checks it and the viewer renders it (reference ``relight-format.md`` §1). The text of
+``info.json`` lives in :mod:`formats.info_json`; the plane JPEGs in :mod:`encode.bundle`.
 
 Examples
 --------
@@ -16,10 +17,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TYPES", "PCA_TYPES", "BundleInfo", "Bundle", "jpeg_count", "check_info", "check_planes"]
+__all__ = [
+    "TYPES",
+    "PCA_TYPES",
+    "QUALITY_RANGE",
+    "MIN_RESOLUTION",
+    "BundleInfo",
+    "Bundle",
+    "jpeg_count",
+    "check_info",
+    "check_planes",
+]
 
-#: Bundle types this package reads and renders, with their colorspaces and plane counts
-#: (``None``: any count).
+#: Bundle types rtiflow reads, renders and publishes, with their colorspaces and plane counts
+#: (``None``: any count). Legacy ``ycc`` (yptm/yhsh) is not among them (reference §2.8).
 TYPES = {
     "ptm": {"rgb": (9, 18), "lrgb": (6, 9)},
     "hsh": {"rgb": (12, 27), "lrgb": (7, 12)},
@@ -28,6 +39,11 @@ TYPES = {
     "bilinear": {"mrgb": None, "mycc": None},
 }
 PCA_TYPES = ("rbf", "bilinear")
+
+#: The limits of the other fields: JPEG quality of the planes, and the side of the octahedral
+#: grid of a bilinear bundle.
+QUALITY_RANGE = (1, 100)
+MIN_RESOLUTION = 2
 
 
 def jpeg_count(nplanes: int) -> int:
@@ -175,8 +191,8 @@ def check_info(info: BundleInfo) -> None:
             raise ValueError(f"yccplanes {list(ycc)} must sum to nplanes {info.nplanes} with ny >= nc")
     if info.type == "bilinear":
         res = info.resolution
-        if res is None or isinstance(res, bool) or int(res) != res or res < 2:
-            raise ValueError(f"bilinear needs an integer resolution >= 2, got {res!r}")
+        if res is None or isinstance(res, bool) or int(res) != res or res < MIN_RESOLUTION:
+            raise ValueError(f"bilinear needs an integer resolution >= {MIN_RESOLUTION}, got {res!r}")
     if info.type == "rbf":
         if lights.shape[0] == 0:
             raise ValueError("rbf needs the lights")
@@ -194,8 +210,9 @@ def check_info(info: BundleInfo) -> None:
         if basis is None or basis.shape != expected or basis.dtype != np.uint8:
             got = "none" if basis is None else f"{basis.dtype} {basis.shape}"
             raise ValueError(f"basis must be uint8 of shape {expected}, got {got}")
-    if isinstance(info.quality, bool) or int(info.quality) != info.quality or not 1 <= info.quality <= 100:
-        raise ValueError(f"quality must be an integer in 1..100, got {info.quality!r}")
+    low, high = QUALITY_RANGE
+    if isinstance(info.quality, bool) or int(info.quality) != info.quality or not low <= info.quality <= high:
+        raise ValueError(f"quality must be an integer in {low}..{high}, got {info.quality!r}")
     if not isinstance(info.colorprofile, str):
         raise ValueError(f"colorprofile must be a string, got {info.colorprofile!r}")
 
