@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from calib.calibrate import as_grey
+from calib.frames import as_grey
 from calib.errors import SphereNotFoundError
 from calib.sphere import Sphere, find_spheres, fit_silhouette, good_fit, refine_sphere
 from dome.scene import Perspective, Scene, SphereSpec, hemisphere_directions, render, sphere_outline
