@@ -40,7 +40,7 @@ NOTES = [
     "sample (one `take` per image). *fit+project*: the fit on a 32 MB pixel sample (size-independent,",
     "0.2-0.7 s of CPU) plus the projection: per band, blocks of 2048 pixels converted to float32 in",
     "cache and multiplied as one sgemm (18 × 144)·(144 × 2048); 87 GFLOP at 4096², about 2.5 s of",
-    "CPU. Both run with OpenBLAS limited to one thread per worker (`encode.fit.limit_blas_threads`):",
+    "CPU. Both run with OpenBLAS limited to one thread per worker (`encode.fit.one_blas_thread`):",
     "OpenBLAS's own threads, fighting the workers for two shared cores, made the fit 3-5x and the",
     "projection 2-3x slower. What is left of the stage beyond the sgemm is the uint8 → float32 cast,",
     "the pread of the band and faulting in the fresh uint8 planes. *write JPEGs*:",

@@ -1,9 +1,10 @@
 """The RTI encoder: PTM, LPTM, HSH, RBF, BILINEAR and YCC fits, relight bundles, reference renderer."""
 
 from encode.bundle import Bundle, BundleInfo, read_bundle, read_info, write_bundle
-from encode.encoder import check_options, encode_folder_to, encode_images, holdout_indices
-from encode.errors import BundleError, EncodeError, InputError
+from encode.encoder import encode_folder_to, encode_images, holdout_indices
+from encode.errors import BundleError, EncodeError, InputError, OptionError
 from encode.images import MatchedInputs, match_images, read_image
+from encode.options import EncodeOptions
 from encode.quality import evaluate_bundle, psnr, ssim
 from encode.render import plane_weights, to_uint8
 from encode.report import write_quality_json, write_report
@@ -26,11 +27,12 @@ __all__ = [
     "write_quality_json",
     # fit side: inputs, encoder
     "InputError",
+    "OptionError",
+    "EncodeOptions",
     "read_image",
     "match_images",
     "MatchedInputs",
     "encode_images",
     "encode_folder_to",
-    "check_options",
     "holdout_indices",
 ]

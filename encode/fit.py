@@ -29,14 +29,13 @@ Examples
 from __future__ import annotations
 
 import threading
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import threadpool_info, threadpool_limits
 
-from encode.colour import rgb_to_ycc
+from formats.colour import rgb_to_ycc
 from encode.weights import ptm_weights
 
 __all__ = [
@@ -50,7 +49,7 @@ __all__ = [
     "response_operator",
     "pca_projector",
     "quantised_band",
-    "limit_blas_threads",
+    "one_blas_thread",
 ]
 
 #: Pixels per matrix product in :func:`quantised_band`: the float32 block (3N × chunk, 1.2 MB for
@@ -309,33 +308,28 @@ def _fused_band(matrix: np.ndarray, offset: np.ndarray, samples: np.ndarray) -> 
 
 
 _BLAS_LOCK = threading.Lock()
-_BLAS_STATE = {"users": 0, "limiter": None}
 
 
-@contextmanager
-def limit_blas_threads(count: int = 1):
-    """Run the ``with`` body with BLAS limited to ``count`` threads, then restore its setting.
+def one_blas_thread() -> None:
+    """Hold BLAS to one thread, for the rest of the process.
 
-    The encoder projects on its own worker threads; OpenBLAS threading inside each small
-    product only adds wake-ups and lock contention (about 2–3× the CPU time on two cores). The
-    setting is process-wide (threadpoolctl): nested and concurrent uses share one save/restore.
+    The encoder decodes and projects on its own worker threads; OpenBLAS threading inside each
+    small product only adds wake-ups and lock contention (about 2–3× the CPU time on two cores).
+
+    The setting is made once and never restored. Changing OpenBLAS's thread count while another
+    thread of the process is inside a BLAS call is not safe: two encodes in threads of one
+    process (a batch run), each limiting BLAS for its fit and projection and restoring it after,
+    wrote other plane bytes than the same encode alone (RealRTI item 7, rbf: scale and bias off
+    in the 7th digit); with the thread count set once they are identical. A BLAS library loaded
+    later (scipy's, on first use) is set when the next encode starts.
 
     Examples
     --------
     >>> import numpy as np
-    >>> with limit_blas_threads(1):
-    ...     float((np.ones((2, 3)) @ np.ones(3)).sum())
+    >>> one_blas_thread()
+    >>> float((np.ones((2, 3)) @ np.ones(3)).sum())
     6.0
     """
     with _BLAS_LOCK:
-        if _BLAS_STATE["users"] == 0:
-            _BLAS_STATE["limiter"] = threadpool_limits(limits=max(1, int(count)), user_api="blas")
-        _BLAS_STATE["users"] += 1
-    try:
-        yield
-    finally:
-        with _BLAS_LOCK:
-            _BLAS_STATE["users"] -= 1
-            if _BLAS_STATE["users"] == 0:
-                _BLAS_STATE["limiter"].restore_original_limits()
-                _BLAS_STATE["limiter"] = None
+        if any(pool["num_threads"] != 1 for pool in threadpool_info() if pool["user_api"] == "blas"):
+            threadpool_limits(limits=1, user_api="blas")

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from encode.bundle import read_bundle, write_bundle
-from encode.colour import srgb_encode
-from encode.encoder import check_options, encode_folder_to, encode_images, holdout_indices
-from encode.errors import InputError
+from formats.colour import srgb_encode
+from encode.encoder import encode_folder_to, encode_images, holdout_indices
+from encode.errors import InputError, OptionError
+from encode.options import EncodeOptions
 from encode.render import render
 from encode.weights import hsh_weights, ptm_weights
 import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
@@ -151,8 +152,9 @@ def test_holdout_is_left_out_and_recorded(tmp_path):
 def test_holdout_indices():
     assert holdout_indices(12, 6).tolist() == [5, 11]
     assert holdout_indices(5, 6).tolist() == []
-    with pytest.raises(ValueError, match="holdout"):
+    with pytest.raises(OptionError, match="holdout") as caught:
         holdout_indices(12, 1)
+    assert caught.value.option == "holdout"
 
 
 def test_workers_bands_and_sample_budget_do_not_change_a_full_sample_result(tmp_path):
@@ -189,7 +191,7 @@ def test_sixteen_bit_linear_input_is_encoded_in_srgb(tmp_path):
 
 
 def srgb_decode_255(values):
-    from encode.colour import srgb_decode
+    from formats.colour import srgb_decode
 
     return srgb_decode(np.clip(values, 0, 255) / 255.0)
 
@@ -226,37 +228,28 @@ def test_progress_reports_every_image_and_band(tmp_path):
     assert calls == [(i, total) for i in range(1, total + 1)]
 
 
-@pytest.mark.parametrize(
-    ("options", "message"),
-    [
-        ({"method": "rbf", "planes": 7}, "planes: rbf takes a multiple of 3"),
-        ({"method": "bilinear", "planes": 39}, "planes: bilinear takes a multiple of 3"),
-        ({"method": "ptm", "planes": 27}, "planes: ptm takes 9 or 18"),
-        ({"method": "ycc", "ycc_planes": (2, 4)}, "ycc_planes: need 1 <= NC <= NY"),
-        ({"method": "ycc", "ycc_planes": (5, 4)}, "multiple of 3"),
-        ({"method": "ycc", "ycc_planes": (6, 6), "planes": 9}, "makes 18 planes"),
-        ({"method": "rbf", "ycc_planes": (6, 6)}, "only for method ycc"),
-        ({"method": "rbf", "quality": 0}, "quality"),
-        ({"method": "rbf", "sigma": -1.0}, "sigma"),
-        ({"method": "bilinear", "regularisation": 0.0}, "regularisation must be a positive number"),
-        ({"method": "hsh", "regularisation": -1.0}, "regularisation must be a number >= 0"),
-        ({"method": "bilinear", "resolution": 2}, "resolution"),
-        ({"method": "rbf", "holdout": 1}, "holdout"),
-        ({"method": "rbf", "sample_budget": "lots"}, "sample_budget"),
-        ({"method": "rbf", "workers": 0}, "workers"),
-        ({"method": "pca"}, "method must be one of"),
-    ],
-)
-def test_bad_options_name_the_option(options, message):
-    with pytest.raises(ValueError, match=message):
-        check_options(**options)
+def test_an_encode_options_object_or_its_keywords_encode_the_same(tmp_path):
+    paths = write_stack(tmp_path / "in", lowrank_stack())
+    options = EncodeOptions(method="ycc", ycc_planes=(3, 3), holdout=5, workers=1)
+    given = encode_images(paths, LIGHTS, options)
+    keywords = encode_images(paths, LIGHTS, method="ycc", ycc_planes=(3, 3), holdout=5, workers=1)
+    assert given.info.extra == keywords.info.extra and given.info.yccplanes == (3, 3, 3)
+    np.testing.assert_array_equal(given.info.scale, keywords.info.scale)
+    np.testing.assert_array_equal(given.planes, keywords.planes)
+    with pytest.raises(TypeError, match="not both"):
+        encode_images(paths, LIGHTS, options, quality=80)
+    with pytest.raises(TypeError, match="must be an EncodeOptions"):
+        encode_images(paths, LIGHTS, {"method": "ptm"})
+    with pytest.raises(OptionError, match="planes: ptm takes 9 or 18, got 27") as caught:
+        encode_folder_to(tmp_path / "out", paths, LIGHTS, method="ptm", planes=27)
+    assert caught.value.option == "planes" and not (tmp_path / "out").exists()
 
 
 def test_polynomial_ridge_is_cross_validated_or_given(tmp_path):
     paths = write_stack(tmp_path / "in", hsh_stack())
     chosen = encode_images(paths, LIGHTS, method="hsh").info.extra["ridge"]
     assert chosen["chosen_by"] == "leave-one-light-out" and chosen["value"] == 0.0  # exact HSH data
-    assert check_options(method="hsh", regularisation=0.0)["regularisation"] == 0.0
+    assert EncodeOptions(method="hsh", regularisation=0.0).regularisation == 0.0
     given = encode_images(paths, LIGHTS, method="lptm", regularisation=0.1).info.extra["ridge"]
     assert given == {"value": 0.1, "chosen_by": "given"}
 

@@ -12,7 +12,7 @@ from threadpoolctl import threadpool_info
 import encode.fit as fit
 from encode.fit import (
     LinearProjector,
-    limit_blas_threads,
+    one_blas_thread,
     pca_projector,
     polynomial_projector,
     quantised_band,
@@ -74,28 +74,21 @@ def _blas_threads():
     return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
 
 
-def test_limit_blas_threads_restores_the_setting_even_when_nested_and_concurrent():
-    before = _blas_threads()
-    assert before, "numpy's BLAS should be visible to threadpoolctl"
+def test_one_blas_thread_holds_every_blas_library_at_one_thread_from_any_thread():
+    assert _blas_threads(), "numpy's BLAS should be visible to threadpoolctl"
     inside = []
 
     def worker():
-        with limit_blas_threads(1):
-            inside.append(_blas_threads())
-
-    with limit_blas_threads(1):
-        threads = [threading.Thread(target=worker) for _ in range(3)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+        one_blas_thread()
         inside.append(_blas_threads())
-    assert all(v == [1] * len(before) for v in inside)
-    assert _blas_threads() == before
-    with pytest.raises(RuntimeError):
-        with limit_blas_threads(1):
-            raise RuntimeError("boom")
-    assert _blas_threads() == before
+
+    threads = [threading.Thread(target=worker) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert inside and all(v == [1] * len(v) for v in inside)
+    assert _blas_threads() == [1] * len(_blas_threads())  # kept: never restored
 
 
 def test_run_parallel_propagates_the_first_error_and_ticks():

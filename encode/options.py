@@ -1,0 +1,307 @@
+"""The encoding options: one frozen, validated :class:`EncodeOptions` for the library, the command
+line and the pipeline settings, with the one default of each option.
+
+Examples
+--------
+>>> EncodeOptions.quality, EncodeOptions().planes, EncodeOptions(method="hsh").planes
+(95, 18, 27)
+>>> parse_sample_budget("200000px"), parse_sample_budget("48"), format_sample_budget(("MB", 32.0))
+(('px', 200000), ('MB', 48.0), '32MB')
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, fields
+
+from encode.errors import OptionError
+
+__all__ = [
+    "METHODS",
+    "DEFAULT_PLANES",
+    "YCC_BASE",
+    "YCC_BASES",
+    "SPACES",
+    "COLORPROFILES",
+    "DEFAULT_SAMPLE_BUDGET",
+    "EncodeOptions",
+    "check_holdout",
+    "parse_sample_budget",
+    "format_sample_budget",
+]
+
+METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
+DEFAULT_PLANES = {"ptm": 18, "lptm": 9, "hsh": 27, "rbf": 18, "bilinear": 18, "ycc": 18}
+_FIXED_PLANES = {"ptm": (9, 18), "lptm": (6, 9), "hsh": (12, 27)}
+#: Interpolation of ``ycc`` bundles, chosen by measurement: on RealRTI items 3/7/10 (every 6th
+#: light held out, 18 planes) the bilinear base beats the RBF base at held-out lights by 0.2 dB
+#: for the (6,6) layout and 0.35 dB for (10,4), at about the same size, and every viewer
+#: renders it the same way (OpenLIME ignores an RBF bundle's sigma). See
+#: benchmarks/results/encode_quality.md.
+YCC_BASE = "bilinear"
+YCC_BASES = ("bilinear", "rbf")
+#: How the input images are encoded (``auto``: 8-bit sRGB, 16-bit/float linear).
+SPACES = ("auto", "srgb", "linear")
+#: Space of the planes: sRGB display values or linear RGB.
+COLORPROFILES = ("sRGB", "RGB")
+#: Default sample budget: 32 MB of float32 samples (about 58,000 pixels for 48 lights; the
+#: RealRTI scores do not change between 16 and 64 MB).
+DEFAULT_SAMPLE_BUDGET = ("MB", 32.0)
+
+
+def check_holdout(k) -> int | None:
+    """Return ``k`` as an int (every k-th light held out, k >= 2), or None; OptionError otherwise.
+
+    Examples
+    --------
+    >>> check_holdout(6), check_holdout(None)
+    (6, None)
+    """
+    if k is None:
+        return None
+    if isinstance(k, bool) or not _is_integer(k) or k < 2:
+        raise OptionError("holdout", f"holdout must be an integer >= 2, got {k!r}")
+    return int(k)
+
+
+def parse_sample_budget(value) -> tuple[str, float | int]:
+    """Parse a sample budget: a number of megabytes (``"64"``, ``"64MB"``) or pixels (``"5e5px"``).
+
+    Examples
+    --------
+    >>> parse_sample_budget("1.5mb"), parse_sample_budget(("px", 10))
+    (('MB', 1.5), ('px', 10))
+    """
+    if isinstance(value, tuple):
+        unit, amount = value
+    else:
+        match = re.fullmatch(r"\s*([0-9.eE+]+)\s*(mb|px|)\s*", str(value).lower())
+        try:
+            amount = float(match.group(1)) if match else float("nan")
+        except ValueError:
+            amount = float("nan")
+        unit = "px" if match and match.group(2) == "px" else "MB"
+    if unit not in ("MB", "px") or not _is_finite(amount) or amount <= 0:
+        raise OptionError(
+            "sample_budget",
+            f"sample_budget must be a positive number of MB or pixels ('200000px'), got {value!r}",
+        )
+    return (unit, int(amount)) if unit == "px" else (unit, float(amount))
+
+
+def format_sample_budget(budget) -> str:
+    """The text :func:`parse_sample_budget` reads back as ``budget``: ``"32MB"``, ``"200000px"``.
+
+    Examples
+    --------
+    >>> format_sample_budget(("px", 200000)), format_sample_budget("1.5")
+    ('200000px', '1.5MB')
+    """
+    unit, amount = parse_sample_budget(budget)
+    return f"{amount:g}{unit}" if unit == "MB" else f"{amount}{unit}"
+
+
+def _is_finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except TypeError:
+        return False
+
+
+def _is_integer(value) -> bool:
+    try:
+        return int(value) == value
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
+def _number(name: str, value, *, rule: str) -> float:
+    """``value`` as a finite float, or an OptionError saying ``name must be {rule}``."""
+    if isinstance(value, bool) or not _is_finite(value):
+        raise OptionError(name, f"{name} must be {rule}, got {value!r}")
+    return float(value)
+
+
+def _integer(name: str, value, low: int, high: int | None, *, rule: str) -> int:
+    if isinstance(value, bool) or not _is_integer(value) or value < low or (high is not None and value > high):
+        raise OptionError(name, f"{name} must be {rule}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class EncodeOptions:
+    """How an image stack is encoded: method, planes, JPEG quality, fit and input options.
+
+    Every value is checked, and normalised, when the object is made: a wrong one raises
+    :class:`encode.errors.OptionError` (a ``ValueError``) whose ``option`` attribute names the
+    field and whose message starts with it. The class attributes are the defaults, the one place
+    the library, ``rtiflow encode`` and :class:`flows.settings.PipelineSettings` take them from.
+
+    Parameters
+    ----------
+    method : {"ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"}
+        The encoding.
+    planes : int, optional
+        Coefficient planes; None: the method's default (:data:`DEFAULT_PLANES`), or
+        ``NY + 2·NC`` of ``ycc_planes``. Always an int once made.
+    ycc_planes : (int, int), optional
+        ``ycc`` only: luma and chroma planes ``(NY, NC)``, 1 <= NC <= NY; None: ``planes`` split
+        in three equal parts. Always a tuple for ``ycc`` once made, None otherwise.
+    quality : int
+        JPEG quality of the planes, 1 to 100.
+    sigma : float, optional
+        RBF kernel / bilinear prior width (None: cross-validated on the lights).
+    regularisation : float, optional
+        Bilinear Tikhonov weight (> 0), or ptm/lptm/hsh ridge weight (>= 0, 0 is plain least
+        squares); None: cross-validated.
+    resolution : int
+        Bilinear grid side, 3 to 20.
+    holdout : int, optional
+        Leave every k-th light (k >= 2) out of the fit; None: none.
+    space : {"auto", "srgb", "linear"}
+        How the input images are encoded (auto: 8-bit sRGB, 16-bit/float linear).
+    colorprofile : {"sRGB", "RGB"}
+        Space of the planes: sRGB display values or linear RGB.
+    sample_budget : str or (str, number)
+        Pixel sample for the fit: megabytes (``"32"``, ``"32MB"``) or pixels (``"200000px"``);
+        always ``("MB", float)`` or ``("px", int)`` once made.
+    workers : int
+        Threads for decoding and projecting.
+    ycc_base : {"bilinear", "rbf"}
+        ``ycc``: interpolation of the bundle (see :data:`YCC_BASE`).
+
+    Attributes
+    ----------
+    warnings : tuple of str
+        Notes on a valid but doubtful choice: a ``ycc`` layout with more luma than chroma planes
+        (OpenLIME renders only the first luma plane of each luma-only JPEG).
+
+    Notes
+    -----
+    Pass the object itself to the encoder: ``encode_folder_to(out, paths, lights, o)``.
+
+    Examples
+    --------
+    >>> options = EncodeOptions(method="ycc", ycc_planes=(10, 4), holdout=6)
+    >>> options.planes, options.ycc_planes, options.quality
+    (18, (10, 4), 95)
+    >>> options.warnings[0][:38]
+    'ycc layout 10,4 has more luma than chr'
+    >>> EncodeOptions(method="ycc") == EncodeOptions(method="ycc", planes=18, ycc_planes=(6, 6))
+    True
+    >>> EncodeOptions(method="rbf", planes=7)
+    Traceback (most recent call last):
+    ...
+    encode.errors.OptionError: planes: rbf takes a multiple of 3 from 6 to 36, got 7
+    >>> try:
+    ...     EncodeOptions(quality=101)
+    ... except ValueError as exc:
+    ...     print(exc.option)
+    quality
+    """
+
+    method: str = "rbf"
+    planes: int | None = None
+    ycc_planes: tuple[int, int] | None = None
+    quality: int = 95
+    sigma: float | None = None
+    regularisation: float | None = None
+    resolution: int = 8
+    holdout: int | None = None
+    space: str = "auto"
+    colorprofile: str = "sRGB"
+    sample_budget: tuple[str, float | int] | str = DEFAULT_SAMPLE_BUDGET
+    workers: int = 2
+    ycc_base: str = YCC_BASE
+    warnings: tuple[str, ...] = field(default=(), init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        method, planes, ycc_planes = self.method, self.planes, self.ycc_planes
+        if method not in METHODS:
+            raise OptionError("method", f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        warnings: list[str] = []
+        if ycc_planes is not None and method != "ycc":
+            raise OptionError("ycc_planes", f"ycc_planes: only for method ycc, not {method}")
+        if planes is not None and (isinstance(planes, bool) or not _is_integer(planes)):
+            raise OptionError("planes", f"planes: expected an integer, got {planes!r}")
+        if method == "ycc":
+            if ycc_planes is None:
+                total = DEFAULT_PLANES["ycc"] if planes is None else int(planes)
+                ycc_planes = (total // 3, total // 3)
+            try:
+                ny, nc = (int(v) for v in ycc_planes)
+            except (TypeError, ValueError):
+                raise OptionError("ycc_planes", f"ycc_planes: expected NY,NC, got {ycc_planes!r}") from None
+            if nc < 1 or ny < nc:
+                raise OptionError("ycc_planes", f"ycc_planes: need 1 <= NC <= NY, got {ny},{nc}")
+            total = ny + 2 * nc
+            if planes is not None and int(planes) != total:
+                raise OptionError(
+                    "ycc_planes", f"ycc_planes: {ny},{nc} makes {total} planes, but planes is {planes}"
+                )
+            planes, ycc_planes = total, (ny, nc)
+            if total % 3 or not 6 <= total <= 36:
+                raise OptionError(
+                    "ycc_planes", f"ycc_planes: NY + 2·NC must be a multiple of 3 from 6 to 36, got {total}"
+                )
+            if ny > nc:
+                warnings.append(
+                    f"ycc layout {ny},{nc} has more luma than chroma planes: OpenLIME mis-renders it "
+                    f"(use NY = NC, e.g. {total // 3},{total // 3})"
+                )
+        elif planes is None:
+            planes = DEFAULT_PLANES[method]
+        planes = int(planes)
+        if method in _FIXED_PLANES and planes not in _FIXED_PLANES[method]:
+            allowed = " or ".join(map(str, _FIXED_PLANES[method]))
+            raise OptionError("planes", f"planes: {method} takes {allowed}, got {planes}")
+        if method in ("rbf", "bilinear") and (planes % 3 or not 6 <= planes <= 36):
+            raise OptionError("planes", f"planes: {method} takes a multiple of 3 from 6 to 36, got {planes}")
+        quality = _integer("quality", self.quality, 1, 100, rule="an integer from 1 to 100")
+        sigma = self.sigma
+        if sigma is not None:
+            sigma = _number("sigma", sigma, rule="a positive number")
+            if sigma <= 0:
+                raise OptionError("sigma", f"sigma must be a positive number, got {self.sigma!r}")
+        regularisation = self.regularisation
+        if regularisation is not None:
+            polynomial = method in _FIXED_PLANES  # a ridge weight, where 0 is plain least squares
+            rule = "a number >= 0" if polynomial else "a positive number"
+            regularisation = _number("regularisation", regularisation, rule=rule)
+            if regularisation < 0 or (regularisation == 0 and not polynomial):
+                raise OptionError("regularisation", f"regularisation must be {rule}, got {self.regularisation!r}")
+        resolution = _integer("resolution", self.resolution, 3, 20, rule="an integer from 3 to 20")
+        holdout = check_holdout(self.holdout)
+        if self.space not in SPACES:
+            raise OptionError("space", f"space must be auto, srgb or linear, got {self.space!r}")
+        if self.colorprofile not in COLORPROFILES:
+            raise OptionError("colorprofile", f"colorprofile must be sRGB or RGB, got {self.colorprofile!r}")
+        sample_budget = parse_sample_budget(self.sample_budget)
+        workers = _integer("workers", self.workers, 1, None, rule="a positive integer")
+        if self.ycc_base not in YCC_BASES:
+            raise OptionError("ycc_base", f"ycc_base must be bilinear or rbf, got {self.ycc_base!r}")
+        for name, value in (
+            ("planes", planes),
+            ("ycc_planes", ycc_planes),
+            ("quality", quality),
+            ("sigma", sigma),
+            ("regularisation", regularisation),
+            ("resolution", resolution),
+            ("holdout", holdout),
+            ("sample_budget", sample_budget),
+            ("workers", workers),
+            ("warnings", tuple(warnings)),
+        ):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The options a caller sets (every field but ``warnings``).
+
+        Examples
+        --------
+        >>> EncodeOptions.names()[:4]
+        ('method', 'planes', 'ycc_planes', 'quality')
+        """
+        return tuple(f.name for f in fields(cls) if f.init)
