@@ -3,48 +3,45 @@
 :func:`process_pending` looks at each session folder of a captures folder
 (:func:`flows.fingerprint.pending`): a finished capture (``session.json`` state ``complete``)
 whose ``published.json`` is missing, or holds another fingerprint than its inputs and the
-settings give now, goes through develop → lights → encode → evaluate → publish → record. The
-captures are independent: their task chains are submitted together to the flow's task runner
+settings give now, goes through the pipeline of :mod:`flows.pipeline` (develop → lights →
+encode → evaluate → publish → record). The captures are independent: their task chains are submitted together to the flow's task runner
 (threads by default; a Dask cluster with :mod:`flows.dask`), so several run at once. One
 capture that fails does not stop the others; the run fails at the end, naming each failure.
 
 Run twice over the same folder, the second pass finds every capture up to date and does
 nothing: that is what makes it safe to run on a schedule (``rtiflow batch --serve --cron``).
+
+The flow objects are made on first use (:mod:`flows.deferred`): importing this module does not
+import Prefect.
+
+Examples
+--------
+>>> chain_error({})
+''
 """
 
 import time
 from pathlib import Path
 
-from flows.runtime import configure
-
-configure()
-from prefect import flow  # noqa: E402 - Prefect's settings must be prepared first
-
-from flows import tasks  # noqa: E402
-from flows.artifacts import artifact_key  # noqa: E402
-from flows.capture_flow import lights_future  # noqa: E402
-from flows.dask import RunnerChoice, make_task_runner  # noqa: E402
-from flows.fingerprint import pending  # noqa: E402
-from flows.settings import PipelineSettings  # noqa: E402
+from flows import pipeline
+from flows.artifacts import artifact_key
+from flows.dask import RunnerChoice, make_task_runner
+from flows.deferred import deferred, public_name
+from flows.errors import BatchError
+from flows.fingerprint import pending
+from flows.settings import PipelineSettings
 
 __all__ = ["BatchError", "chain_error", "process_pending", "scheduled_batch", "submit_pipeline"]
 
 
-class BatchError(RuntimeError):
-    """Some captures of a batch pass failed; the message names each one."""
-
-
 def submit_pipeline(session: str, site: str, settings: PipelineSettings, *,
                     fingerprint: str | None = None) -> dict:
-    """Submit the processing chain of one finished capture; return ``{step: future}`` in order."""
-    chain = {"develop": tasks.develop_task.submit(session, settings.develop_workers)}
-    chain["lights"] = lights_future(session, settings, wait_for=[chain["develop"]])
-    chain["encode"] = tasks.encode_task.submit(session, settings, wait_for=[chain["lights"]])
-    chain["evaluate"] = tasks.evaluate_task.submit(session, chain["encode"])
-    chain["publish"] = tasks.publish_task.submit(session, chain["encode"], site, settings,
-                                                 wait_for=[chain["evaluate"]])
-    chain["record"] = tasks.record_task.submit(session, settings, site, chain["publish"], fingerprint)
-    return chain
+    """Submit the processing chain of one finished capture; return ``{step: future}`` in order.
+
+    The chain is :data:`flows.pipeline.STEPS` (:func:`flows.pipeline.submit_tasks`); call it
+    inside a flow.
+    """
+    return pipeline.submit_tasks(pipeline.session_values(session, site, settings, fingerprint=fingerprint))
 
 
 def chain_error(chain: dict) -> str:
@@ -57,8 +54,7 @@ def chain_error(chain: dict) -> str:
     return ""
 
 
-@flow(name="process-pending", validate_parameters=True)
-def process_pending(
+def _process_pending(
     captures: str,
     site: str,
     settings: PipelineSettings = PipelineSettings(),  # noqa: B008 - pydantic model
@@ -131,8 +127,7 @@ def _artifact(report: dict, captures: str) -> None:
                               description=f"process_pending over {captures}")
 
 
-@flow(name="rtiflow-batch", validate_parameters=True)
-def scheduled_batch(
+def _scheduled_batch(
     captures: str,
     site: str,
     settings: PipelineSettings = PipelineSettings(),  # noqa: B008 - pydantic model
@@ -145,4 +140,19 @@ def scheduled_batch(
     from the parameters, for the ``process_pending`` subflow.
     """
     choice = RunnerChoice(dask_address=dask_address, dask_workers=dask_workers)
-    return process_pending.with_options(task_runner=make_task_runner(choice))(captures, site, settings)
+    subflow = __getattr__("process_pending")  # this module's deferred flow
+    return subflow.with_options(task_runner=make_task_runner(choice))(captures, site, settings)
+
+
+def _define() -> dict:
+    from prefect import flow
+
+    return {
+        "process_pending": public_name(flow(name="process-pending", validate_parameters=True)(_process_pending),
+                                       "process_pending"),
+        "scheduled_batch": public_name(flow(name="rtiflow-batch", validate_parameters=True)(_scheduled_batch),
+                                       "scheduled_batch"),
+    }
+
+
+__getattr__ = deferred(globals(), ("process_pending", "scheduled_batch"), _define)

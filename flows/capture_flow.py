@@ -3,73 +3,47 @@
 :func:`capture_session` is what runs in the lab (and what ``rtiflow demo`` runs on the simulated
 dome): it takes the dome (one run at a time, :func:`flows.safety.dome_lock`), optionally waits
 for the operator (``interactive``: the run pauses until the object is placed and the spheres are
-checked), shoots the session, then develops, finds the lights (from the spheres, or from the
-dome profile), encodes, measures and publishes, and records the session's fingerprint so a later
-``process_pending`` pass leaves it alone. The run publishes a quality table, a link to the page
-and a summary as Prefect artifacts, and returns the summary as a dict (JSON-ready).
+checked), shoots the session, then runs the pipeline declared in :mod:`flows.pipeline` —
+develops, finds the lights (from the spheres, or from the dome profile), encodes, measures,
+publishes, and records the session's fingerprint so a later ``process_pending`` pass leaves it
+alone. The run publishes a quality table, a link to the page and a summary as Prefect
+artifacts, and returns the summary as a dict (JSON-ready).
 
 Only the capture touches the dome, inline in the flow's own process; the other steps are
 submitted to the flow's task runner (threads by default, Dask with ``flows.dask``). A failure or
 crash of the run switches the dome off (``on_failure`` / ``on_crashed`` hooks). Running the flow
 again with the same ``session_id`` resumes the capture at its first missing LED.
+
+The flow object is made on first use (:mod:`flows.deferred`): importing this module does not
+import Prefect.
+
+Examples
+--------
+>>> session_folder("captures", "coin-17").as_posix()
+'captures/coin-17'
 """
 
-import contextlib
-import time
 from pathlib import Path
 
-from flows.runtime import configure
+from flows import pipeline
+from flows.artifacts import create_run_artifacts
+from flows.deferred import deferred, public_name
+from flows.errors import OperatorStoppedError
+from flows.operator import ask_operator
+from flows.safety import dome_lock, switch_dome_off
+from flows.settings import CaptureSpec, PipelineSettings, new_session_id
+from flows.summary import describe_session, summary_markdown
 
-configure()
-from prefect import flow  # noqa: E402 - Prefect's settings must be prepared first
-from prefect.runtime import flow_run as current_run  # noqa: E402
-
-from dome.errors import CaptureError  # noqa: E402
-from flows import tasks  # noqa: E402
-from flows.artifacts import create_run_artifacts  # noqa: E402
-from flows.operator import ask_operator  # noqa: E402
-from flows.safety import dome_lock, switch_dome_off  # noqa: E402
-from flows.settings import CaptureSpec, PipelineSettings, new_session_id  # noqa: E402
-from flows.summary import describe_session, summary_markdown  # noqa: E402
-
-__all__ = ["capture_session", "lights_future", "session_folder"]
+__all__ = ["capture_session", "session_folder"]
 
 
 def _run_name() -> str:
-    return f"capture-{current_run.parameters.get('session_id') or 'new'}"
+    from prefect.runtime import flow_run
+
+    return f"capture-{flow_run.parameters.get('session_id') or 'new'}"
 
 
-class _Clock:
-    """Wall time of each step of the run, in order."""
-
-    def __init__(self) -> None:
-        self.times: dict[str, float] = {}
-
-    @contextlib.contextmanager
-    def step(self, name: str):
-        started = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.times[name] = time.perf_counter() - started
-
-
-def lights_future(session, settings: PipelineSettings, *, wait_for=None):
-    """Submit the lights step the settings ask for (spheres or profile); return its future."""
-    if settings.lights == "profile":
-        return tasks.profile_lights_task.submit(session, settings.profile, settings.profile_version,
-                                                wait_for=wait_for)
-    return tasks.calibrate_task.submit(session, wait_for=wait_for)
-
-
-@flow(
-    name="capture-session",
-    flow_run_name=_run_name,
-    on_failure=[switch_dome_off],
-    on_crashed=[switch_dome_off],
-    validate_parameters=True,
-)
-def capture_session(
+def _capture_session(
     captures: str,
     site: str,
     capture: CaptureSpec = CaptureSpec(),  # noqa: B008 - pydantic model, immutable use
@@ -99,38 +73,56 @@ def capture_session(
         How long the pause waits.
     dome_wait_s : float, optional
         How long to wait for another run to release the dome (None: as long as it takes).
+
+    Raises
+    ------
+    OperatorStoppedError
+        The operator answered that the session may not start.
+    DomeBusyError
+        Another run held the dome longer than ``dome_wait_s``.
     """
+    from prefect.runtime import flow_run
+
+    from flows import tasks
+
     session_id = session_id or new_session_id()
-    clock = _Clock()
+    clock = pipeline.StepClock()
     with dome_lock(timeout_s=dome_wait_s):
         if interactive:
             with clock.step("operator"):
                 check = ask_operator(key="setup", timeout_s=operator_timeout_s)
             if not check.ready:
-                raise CaptureError(
+                raise OperatorStoppedError(
                     f"session {session_id}: the operator stopped it before the capture "
                     f"(object placed: {check.object_placed}, spheres checked: {check.spheres_checked})"
                     + (f": {check.note}" if check.note else "")
                 )
         with clock.step("capture"):
             session = tasks.capture_task(captures, capture, session_id)
-    with clock.step("develop"):
-        tasks.develop_task.submit(session, settings.develop_workers).result()
-    with clock.step("lights"):
-        lights_future(session, settings).result()
-    with clock.step("encode"):
-        bundle = tasks.encode_task.submit(session, settings).result()
-    with clock.step("evaluate"):
-        quality = tasks.evaluate_task.submit(session, bundle).result()
-    with clock.step("publish"):
-        published = tasks.publish_task(session, bundle, site, settings)
-        tasks.record_task(session, settings, site, published)
-    summary = describe_session(session, bundle=bundle, quality=quality, published=published,
-                               site=site, timings=clock.times, settings=settings)
-    summary["library_s"] = {k: round(v, 3) for k, v in tasks.library_seconds(current_run.id).items()}
-    create_run_artifacts(session_id, quality_path=quality, page=published["page"], site_dir=site,
-                         summary_markdown=summary_markdown(summary))
+    done = pipeline.run_tasks(pipeline.session_values(session, site, settings), timer=clock.step)
+    summary = describe_session(session, bundle=done["bundle"], quality=done["quality"],
+                               published=done["published"], site=site, timings=clock.times,
+                               settings=settings)
+    summary["library_s"] = {k: round(v, 3) for k, v in tasks.library_seconds(flow_run.id).items()}
+    create_run_artifacts(session_id, quality_path=done["quality"], page=done["published"]["page"],
+                         site_dir=site, summary_markdown=summary_markdown(summary))
     return summary
+
+
+def _define() -> dict:
+    from prefect import flow
+
+    made = flow(
+        name="capture-session",
+        flow_run_name=_run_name,
+        on_failure=[switch_dome_off],
+        on_crashed=[switch_dome_off],
+        validate_parameters=True,
+    )(_capture_session)
+    return {"capture_session": public_name(made, "capture_session")}
+
+
+__getattr__ = deferred(globals(), ("capture_session",), _define)
 
 
 def session_folder(captures, session_id: str) -> Path:

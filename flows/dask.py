@@ -21,13 +21,15 @@ Examples
 >>> RunnerChoice(dask_workers=0)
 Traceback (most recent call last):
 ...
-ValueError: dask_workers must be an integer >= 1, got 0
+flows.errors.SettingError: dask_workers: must be an integer >= 1, got 0
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+
+from flows.errors import FlowsError, SettingError
 
 __all__ = ["RunnerChoice", "describe_runner", "make_task_runner"]
 
@@ -54,19 +56,17 @@ class RunnerChoice:
 
     def __post_init__(self) -> None:
         if self.dask_address is not None and self.dask_workers is not None:
-            raise ValueError("give dask_address or dask_workers, not both")
+            raise SettingError("dask_address", "give dask_address or dask_workers, not both")
         if self.dask_address is not None and not _ADDRESS.match(self.dask_address):
-            raise ValueError(
-                f"dask_address must look like tcp://HOST:PORT, got {self.dask_address!r}"
-            )
+            raise SettingError("dask_address", f"must look like tcp://HOST:PORT, got {self.dask_address!r}")
         if self.dask_workers is not None and (
             isinstance(self.dask_workers, bool)
             or not isinstance(self.dask_workers, int)
             or self.dask_workers < 1
         ):
-            raise ValueError(f"dask_workers must be an integer >= 1, got {self.dask_workers!r}")
+            raise SettingError("dask_workers", f"must be an integer >= 1, got {self.dask_workers!r}")
         if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1:
-            raise ValueError(f"threads must be an integer >= 1, got {self.threads!r}")
+            raise SettingError("threads", f"must be an integer >= 1, got {self.threads!r}")
 
     @property
     def uses_dask(self) -> bool:
@@ -97,9 +97,7 @@ def make_task_runner(choice: RunnerChoice):
     try:
         from prefect_dask import DaskTaskRunner
     except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise RuntimeError(
-            "Dask needs the prefect-dask package: pip install -e '.[dask]'"
-        ) from exc
+        raise FlowsError("Dask needs the prefect-dask package: pip install -e '.[dask]'") from exc
     if choice.dask_address:
         return DaskTaskRunner(address=choice.dask_address)
     return DaskTaskRunner(

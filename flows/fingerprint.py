@@ -29,8 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dome.errors import DomeError
-from dome.session import load_session, write_json_atomic
+from dome.session import load_session
+from flows.errors import InputFolderError
 from flows.settings import PipelineSettings
+from formats.durable import write_json
 
 __all__ = [
     "RECORD_FILE",
@@ -100,7 +102,7 @@ def make_record(session_dir, settings: PipelineSettings, *, site_dir, published:
 def write_record(session_dir, record: dict) -> Path:
     """Write ``published.json`` atomically; return its path."""
     path = Path(session_dir) / RECORD_FILE
-    write_json_atomic(path, record)
+    write_json(path, record, indent=1)
     return path
 
 
@@ -132,12 +134,12 @@ def pending(captures_dir, settings: PipelineSettings, *, site_dir) -> list[Candi
 
     Raises
     ------
-    ValueError
+    InputFolderError
         ``captures_dir`` is not a folder.
     """
     captures = Path(captures_dir)
     if not captures.is_dir():
-        raise ValueError(f"captures folder {captures} does not exist")
+        raise InputFolderError(f"captures folder {captures} does not exist")
     out = []
     for folder in sorted(p for p in captures.iterdir() if (p / "session.json").is_file()):
         try:

@@ -4,11 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from encode.errors import InputError
+from flows.errors import InputFolderError
+
+__all__ = ["find_lp"]
 
 
 def find_lp(folder: Path) -> Path:
-    """Return the one ``.lp`` file of ``folder``; raise InputError naming the folder otherwise.
+    """Return the one ``.lp`` file of ``folder``.
+
+    Raises
+    ------
+    InputFolderError
+        ``folder`` is not a folder, or holds no ``.lp`` file, or several (the message names the
+        folder and says to pass ``--lp``).
 
     Examples
     --------
@@ -18,12 +26,13 @@ def find_lp(folder: Path) -> Path:
     >>> find_lp(folder).name
     'dirs.lp'
     """
+    folder = Path(folder)
     if not folder.is_dir():
-        raise InputError(f"{folder}: input folder not found")
+        raise InputFolderError(f"{folder}: input folder not found")
     found = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".lp" and p.is_file())
     if not found:
-        raise InputError(f"{folder}: no .lp light file in the input folder")
+        raise InputFolderError(f"{folder}: no .lp light file in the input folder")
     if len(found) > 1:
         names = ", ".join(p.name for p in found)
-        raise InputError(f"{folder}: {len(found)} .lp files ({names}); pass --lp to choose one")
+        raise InputFolderError(f"{folder}: {len(found)} .lp files ({names}); pass --lp to choose one")
     return found[0]

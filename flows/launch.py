@@ -1,8 +1,12 @@
 """What the flow commands share: Prefect options, start-up, the task runner, operator answers.
 
-The command modules (``demo``, ``batch``, ``recalibrate``) import nothing of Prefect at module
-level, so ``rtiflow --help`` stays fast and :func:`flows.runtime.configure` runs before Prefect
-is imported.
+Every flows module is import-clean: importing one imports nothing of Prefect, so ``rtiflow
+--help`` stays fast. The commands that need Prefect (``demo``, ``batch``, ``recalibrate``)
+configure it in their ``run()`` (:func:`begin_prefect`, which calls
+:func:`flows.runtime.configure` before Prefect is imported).
+
+A bad option is a :class:`flows.errors.OptionError` naming its flag as data
+(:data:`SETTINGS_FLAGS` says which flag sets which field of the settings).
 
 Examples
 --------
@@ -12,6 +16,11 @@ Examples
 >>> args = parser.parse_args(["--dask-workers", "2"])
 >>> runner_choice(args).dask_workers
 2
+>>> try:
+...     runner_choice(parser.parse_args(["--dask-workers", "0"]))
+... except OptionError as exc:
+...     print(exc.option)
+--dask-workers
 """
 
 from __future__ import annotations
@@ -19,14 +28,19 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import urllib.parse
 
+from encode.errors import OptionError as EncodeOptionError
+from encode.options import METHODS, EncodeOptions
 from flows.dask import RunnerChoice
+from flows.errors import FlowsError, OptionError, SettingError
 
 __all__ = [
     "add_prefect_options",
     "add_settings_options",
     "ask_on_terminal",
     "begin_prefect",
+    "check_api_url",
     "runner_choice",
     "say",
     "settings_from",
@@ -55,16 +69,31 @@ def add_settings_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--lights", choices=("spheres", "profile"), default="spheres",
                        help="light directions from the spheres in the frames, or from --profile")
     group.add_argument("--profile", metavar="PROFILE.json", help="dome profile (with --lights profile)")
-    group.add_argument("--method", default="rbf", choices=("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"),
-                       help="encoder")
+    group.add_argument("--method", default=EncodeOptions.method, choices=METHODS, help="encoder")
     group.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
-    group.add_argument("--quality", type=int, default=90, help="JPEG quality of the planes")
+    group.add_argument("--quality", type=int, default=EncodeOptions.quality, help="JPEG quality of the planes")
     group.add_argument("--holdout", type=int, default=0,
                        help="hold every k-th light out of the fit, to measure unseen lights (0: none)")
 
 
+#: The fields of :class:`flows.settings.PipelineSettings` that :func:`add_settings_options` sets,
+#: and their flags. ``ycc_planes`` is the encoder's split of ``--planes`` for ``ycc``, which
+#: :class:`encode.options.EncodeOptions` checks under that name.
+SETTINGS_FLAGS = {"lights": "--lights", "profile": "--profile", "method": "--method",
+                  "planes": "--planes", "ycc_planes": "--planes", "quality": "--quality",
+                  "holdout": "--holdout"}
+
+
 def settings_from(args: argparse.Namespace, **overrides):
-    """:class:`PipelineSettings` from the options; ValueError naming the option when wrong."""
+    """:class:`PipelineSettings` from the options of :func:`add_settings_options`.
+
+    Raises
+    ------
+    OptionError
+        An option with a bad value; ``option`` is its flag (from :data:`SETTINGS_FLAGS`).
+    FlowsError
+        A bad value of an ``overrides`` field that no option sets.
+    """
     from pydantic import ValidationError
 
     from flows.settings import PipelineSettings
@@ -72,23 +101,54 @@ def settings_from(args: argparse.Namespace, **overrides):
     values = {"lights": args.lights, "profile": args.profile, "method": args.method,
               "planes": args.planes, "quality": args.quality, "holdout": args.holdout or None}
     values.update(overrides)
+    if values["lights"] == "profile" and not values["profile"]:
+        raise OptionError("--profile", "--lights profile needs the dome profile that gives the lights")
     try:
         return PipelineSettings(**values)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ()))
-        message = str(first.get("msg", "")).removeprefix("Value error, ")
-        raise ValueError(f"--{where.replace('_', '-')}: {message}" if where else message) from None
+        raise validation_error(exc, SETTINGS_FLAGS) from None
+
+
+def validation_error(exc, flags: dict[str, str]) -> FlowsError:
+    """The error of the option behind the first problem of a pydantic ``ValidationError``.
+
+    The field comes from the error's data: the library :class:`encode.errors.OptionError` that
+    a model's check raised (``error["ctx"]["error"]``), else the error's location (a field's own
+    constraint). ``flags`` maps the fields to the options that set them.
+    """
+    error = exc.errors()[0]
+    cause = (error.get("ctx") or {}).get("error")
+    if isinstance(cause, EncodeOptionError):
+        if cause.option in flags:
+            return OptionError.from_field(cause, flags[cause.option])
+        return FlowsError(str(cause))
+    problem = str(cause) if isinstance(cause, Exception) else str(error.get("msg", ""))
+    location = error.get("loc") or ()
+    if location and location[0] in flags:
+        return OptionError(flags[location[0]], problem)
+    where = ".".join(str(part) for part in location)
+    return FlowsError(f"{where}: {problem}" if where else problem)
+
+
+#: The fields of :class:`flows.dask.RunnerChoice` that :func:`add_prefect_options` sets.
+RUNNER_FLAGS = {"dask_address": "--dask-address", "dask_workers": "--dask-workers"}
 
 
 def runner_choice(args: argparse.Namespace) -> RunnerChoice:
-    """The task runner the options ask for (ValueError naming the option when wrong)."""
-    try:
-        return RunnerChoice(dask_address=getattr(args, "dask_address", None),
-                            dask_workers=getattr(args, "dask_workers", None))
-    except ValueError as exc:
-        message = str(exc).replace("dask_workers", "--dask-workers").replace("dask_address", "--dask-address")
-        raise ValueError(message) from None
+    """The task runner the options ask for; :class:`OptionError` naming the option when wrong.
+
+    Each option is checked on its own, so that the error names the flag of the bad one.
+    """
+    values = {field: getattr(args, field, None) for field in RUNNER_FLAGS}
+    if all(value is not None for value in values.values()):
+        raise OptionError("--dask-address", "not allowed with --dask-workers (give one of them)")
+    for field, value in values.items():
+        if value is not None:
+            try:
+                RunnerChoice(**{field: value})
+            except SettingError as exc:
+                raise OptionError(RUNNER_FLAGS[exc.field], exc.problem) from None
+    return RunnerChoice(**values)
 
 
 def say(command: str, text: str) -> None:
@@ -96,17 +156,55 @@ def say(command: str, text: str) -> None:
     print(f"rtiflow {command}: {text}", file=sys.stderr, flush=True)
 
 
+def check_api_url(url: str | None) -> str | None:
+    """Return ``url`` if it can be a Prefect API's (``http(s)://HOST[:PORT]/...``), or None.
+
+    Raises
+    ------
+    OptionError
+        Naming ``--api-url``, for anything else.
+
+    Examples
+    --------
+    >>> check_api_url("http://127.0.0.1:4200/api")
+    'http://127.0.0.1:4200/api'
+    >>> check_api_url("localhost:4200")
+    Traceback (most recent call last):
+    ...
+    flows.errors.OptionError: --api-url: must be an http:// or https:// URL (e.g. http://127.0.0.1:4200/api), got 'localhost:4200'
+    """
+    if url is None:
+        return None
+    try:
+        parts = urllib.parse.urlsplit(url)
+        parts.port  # noqa: B018 - raises ValueError for a port that is not a number
+        good = parts.scheme in ("http", "https") and bool(parts.hostname)
+    except ValueError:
+        good = False
+    if not good:
+        raise OptionError("--api-url", f"must be an http:// or https:// URL (e.g. "
+                                       f"http://127.0.0.1:4200/api), got {url!r}")
+    return url
+
+
 def begin_prefect(args: argparse.Namespace) -> float:
     """Prepare Prefect and start the local server in the background; return the start time.
 
     Call it first thing in a command, so that the server boots while the command imports
     Prefect and the libraries; :func:`start_prefect` then waits for it.
+
+    Raises
+    ------
+    OptionError
+        ``--api-url`` is not an http(s) URL (checked before anything is prepared).
+    PrefectError
+        Prefect cannot be prepared (:func:`flows.runtime.configure`).
     """
     started = time.perf_counter()
+    api_url = check_api_url(getattr(args, "api_url", None))
     from flows import runtime
 
-    runtime.configure(api_url=getattr(args, "api_url", None), verbose=getattr(args, "verbose", False),
-                      start_server=True)
+    runtime.configure(api_url=api_url, verbose=getattr(args, "verbose", False), start_server=True)
     return started
 
 
@@ -115,6 +213,14 @@ def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tu
 
     The seconds run from ``since`` (the time :func:`begin_prefect` returned), or from now: the
     local server's boot, importing Prefect, and the ``dome`` concurrency limit.
+
+    Raises
+    ------
+    OptionError
+        ``--api-url`` is not an http(s) URL (when :func:`begin_prefect` runs here).
+    PrefectError
+        The local server stopped or did not answer in time, or no Prefect API answers
+        (:func:`flows.runtime.start_api`).
     """
     started = begin_prefect(args) if since is None else since
     from flows import runtime

@@ -6,11 +6,14 @@ Prefect UI of a real server, ``prefect.flow_runs.resume_flow_run(run_id, run_inp
 from another process, or :class:`OperatorDesk`, which the ``--interactive`` command line runs
 in a thread beside the flow: it notices the paused run, asks on the terminal and resumes it.
 
+:class:`SetupCheck` is a Prefect ``RunInput`` form, made on first use (:mod:`flows.deferred`):
+importing this module does not import Prefect.
+
 Examples
 --------
->>> SetupCheck(object_placed=True, spheres_checked=True).ready
+>>> setup_ready(object_placed=True, spheres_checked=True)
 True
->>> SetupCheck(object_placed=True, spheres_checked=False).ready
+>>> setup_ready(object_placed=True, spheres_checked=False)
 False
 >>> parse_answer("")
 True
@@ -25,25 +28,37 @@ import time
 from collections.abc import Callable
 from uuid import UUID
 
-from flows.runtime import configure
+from flows.deferred import deferred
 
-configure()
-from prefect.input import RunInput  # noqa: E402 - Prefect's settings must be prepared first
-
-__all__ = ["OperatorDesk", "SetupCheck", "ask_operator", "paused_runs", "parse_answer"]
+__all__ = ["OperatorDesk", "SetupCheck", "ask_operator", "paused_runs", "parse_answer", "setup_ready"]
 
 
-class SetupCheck(RunInput):
-    """What the operator confirms before the lights start: the form of the paused run."""
+def setup_ready(*, object_placed: bool, spheres_checked: bool) -> bool:
+    """True when the capture may start: the object is placed and the spheres are checked."""
+    return bool(object_placed and spheres_checked)
 
-    object_placed: bool = True
-    spheres_checked: bool = True
-    note: str = ""
 
-    @property
-    def ready(self) -> bool:
-        """True when the capture may start."""
-        return self.object_placed and self.spheres_checked
+def _define() -> dict:
+    from prefect.input import RunInput
+
+    class SetupCheck(RunInput):
+        """What the operator confirms before the lights start: the form of the paused run."""
+
+        object_placed: bool = True
+        spheres_checked: bool = True
+        note: str = ""
+
+        @property
+        def ready(self) -> bool:
+            """True when the capture may start."""
+            return setup_ready(object_placed=self.object_placed, spheres_checked=self.spheres_checked)
+
+    SetupCheck.__module__ = __name__
+    SetupCheck.__qualname__ = "SetupCheck"
+    return {"SetupCheck": SetupCheck}
+
+
+__getattr__ = deferred(globals(), ("SetupCheck",), _define)
 
 
 def ask_operator(*, key: str = "setup", timeout_s: int = 3600, poll_s: int = 2) -> SetupCheck:
@@ -62,7 +77,8 @@ def ask_operator(*, key: str = "setup", timeout_s: int = 3600, poll_s: int = 2) 
         raise ValueError(f"timeout_s and poll_s must be >= 1, got {timeout_s}, {poll_s}")
     from prefect.flow_runs import pause_flow_run
 
-    return pause_flow_run(wait_for_input=SetupCheck, timeout=timeout_s, poll_interval=poll_s, key=key)
+    form = __getattr__("SetupCheck")  # this module's deferred RunInput class
+    return pause_flow_run(wait_for_input=form, timeout=timeout_s, poll_interval=poll_s, key=key)
 
 
 def parse_answer(text: str) -> bool:

@@ -12,20 +12,26 @@ Two cases, one flow (:func:`recalibrate`):
   the file), and every published session of ``captures`` whose lights came from that profile
   (its ``published.json`` says so, latest version) is processed again with its own recorded
   settings and site.
+
+Both go through the pipeline of :mod:`flows.pipeline`. The flow object is made on first use
+(:mod:`flows.deferred`): importing this module does not import Prefect.
+
+Examples
+--------
+>>> import tempfile
+>>> sessions_using_profile(tempfile.mkdtemp(), "dome.json")
+[]
 """
 
 import time
 from pathlib import Path
 
-from flows.runtime import configure
-
-configure()
-from prefect import flow  # noqa: E402 - Prefect's settings must be prepared first
-
-from flows import tasks  # noqa: E402
-from flows.batch import BatchError, chain_error, submit_pipeline  # noqa: E402
-from flows.fingerprint import fingerprint, read_record  # noqa: E402
-from flows.settings import PipelineSettings  # noqa: E402
+from flows import pipeline
+from flows.batch import chain_error, submit_pipeline
+from flows.deferred import deferred, public_name
+from flows.errors import BatchError, FlowsError
+from flows.fingerprint import fingerprint, read_record
+from flows.settings import PipelineSettings
 
 __all__ = ["recalibrate", "sessions_using_profile"]
 
@@ -43,8 +49,7 @@ def sessions_using_profile(captures, profile) -> list[tuple[Path, dict]]:
     return found
 
 
-@flow(name="recalibrate", validate_parameters=True)
-def recalibrate(
+def _recalibrate(
     session: str,
     site: str | None = None,
     settings: PipelineSettings | None = None,
@@ -76,13 +81,22 @@ def recalibrate(
     -------
     dict
         ``lights`` (the new .lp, or the profile version) and ``republished``: {session id: page}.
+
+    Raises
+    ------
+    FlowsError
+        A dome profile without ``captures``, or a capture never published and no ``site``.
+    BatchError
+        Some sessions of the profile failed to republish (the others are republished).
     """
+    from flows import tasks
+
     started = time.perf_counter()
     folder = Path(session)
     if profile is None:
         return _recalibrate_capture(folder, site, settings, spheres, started)
     if captures is None:
-        raise ValueError("recalibrating a dome profile needs captures= (the sessions to republish)")
+        raise FlowsError("recalibrating a dome profile needs captures= (the sessions to republish)")
     if not (folder / "developed").is_dir():
         tasks.develop_task(str(folder))
     added = tasks.profile_task(str(folder), profile, dome_diameter_mm)
@@ -97,6 +111,8 @@ def recalibrate(
 
 
 def _recalibrate_capture(folder: Path, site, settings, spheres, started) -> dict:
+    from flows import tasks
+
     record = read_record(folder) or {}
     if settings is None:
         settings = PipelineSettings(**record["settings"]) if record.get("settings") else PipelineSettings()
@@ -105,15 +121,13 @@ def _recalibrate_capture(folder: Path, site, settings, spheres, started) -> dict
                                                "profile_version": None})
     site = site or record.get("site")
     if not site:
-        raise ValueError(f"{folder} was never published: give site=")
+        raise FlowsError(f"{folder} was never published: give site=")
     if not (folder / "developed").is_dir():
         tasks.develop_task(str(folder))
-    lights = tasks.calibrate_task.submit(str(folder), spheres).result()
-    bundle = tasks.encode_task.submit(str(folder), settings).result()
-    quality = tasks.evaluate_task.submit(str(folder), bundle).result()
-    published = tasks.publish_task(str(folder), bundle, str(site), settings)
-    tasks.record_task(str(folder), settings, str(site), published)
-    return {"lights": lights, "quality": quality, "republished": {folder.name: published["page"]},
+    done = pipeline.run_tasks(pipeline.session_values(str(folder), str(site), settings, spheres=spheres),
+                              skip=("develop",))
+    return {"lights": done["lights"], "quality": done["quality"],
+            "republished": {folder.name: done["published"]["page"]},
             "seconds": round(time.perf_counter() - started, 3)}
 
 
@@ -131,3 +145,13 @@ def _collect(result: dict, chains: dict, started: float) -> dict:
         raise BatchError(f"{len(failed)} of {len(chains)} sessions failed to republish: "
                          + "; ".join(f"{n}: {e}" for n, e in failed.items()))
     return result
+
+
+def _define() -> dict:
+    from prefect import flow
+
+    return {"recalibrate": public_name(flow(name="recalibrate", validate_parameters=True)(_recalibrate),
+                                       "recalibrate")}
+
+
+__getattr__ = deferred(globals(), ("recalibrate",), _define)

@@ -2,8 +2,12 @@
 
 By default rtiflow runs on a *local, temporary* Prefect API, as Prefect's own ephemeral mode
 does: a Prefect server in a subprocess (SQLite database, no UI, no scheduler), started for this
-process and stopped when it exits. This module prepares it before :mod:`prefect` is imported,
-because Prefect reads its settings and configures its logging once, at import:
+process and stopped when it exits. :func:`configure` prepares it before :mod:`prefect` is
+imported, because Prefect reads its settings, creates its home folder and configures its logging
+once, at import. Nothing does that at import time: the command line calls :func:`configure`
+once, in the ``run()`` of a command that needs Prefect (``demo``, ``batch``, ``recalibrate``,
+through :func:`flows.launch.begin_prefect`), before it looks up a flow — the flows modules make
+their Prefect objects on first use (:mod:`flows.deferred`). :func:`configure`:
 
 - ``PREFECT_HOME`` points to a folder of the project (``./.rtiflow/prefect`` by default), never
   to the user's ``~/.prefect``; the SQLite database lives there and survives between runs, so
@@ -42,11 +46,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from flows.errors import PrefectError
+
 __all__ = [
     "DEFAULT_HOME",
     "DOME_LIMIT",
     "PrefectRuntime",
     "configure",
+    "current",
     "describe_api",
     "ensure_dome_limit",
     "export_api_url",
@@ -96,6 +103,11 @@ _RUNTIME: PrefectRuntime | None = None
 _SERVER: subprocess.Popen | None = None
 
 
+def current() -> PrefectRuntime | None:
+    """What :func:`configure` chose for this process, or None when it has not run."""
+    return _RUNTIME
+
+
 def describe_api(environ: Mapping[str, str] | None = None) -> str:
     """Say in words which Prefect API the environment ``environ`` (default ``os.environ``) names."""
     environ = os.environ if environ is None else environ
@@ -132,10 +144,22 @@ def configure(
         later call only returns the first choice (it may still start the server if Prefect is
         not imported yet). A process that imported Prefect first (a test harness, a notebook)
         is left as it is.
+
+    Raises
+    ------
+    PrefectError
+        ``api_url`` is not an http(s) URL.
+
+    Examples
+    --------
+    >>> configure(api_url="localhost:4200")
+    Traceback (most recent call last):
+    ...
+    flows.errors.PrefectError: the Prefect API URL must start with http:// or https://, got 'localhost:4200'
     """
     global _RUNTIME
     if api_url is not None and not api_url.startswith(("http://", "https://")):
-        raise ValueError(f"api_url must be an http(s) URL, got {api_url!r}")
+        raise PrefectError(f"the Prefect API URL must start with http:// or https://, got {api_url!r}")
     env = os.environ
     if _RUNTIME is None:
         if "prefect" in sys.modules:
@@ -209,7 +233,7 @@ def _wait_for_local_server(url: str, timeout_s: float) -> None:
     while True:
         if _SERVER is not None and _SERVER.poll() is not None:
             log = _RUNTIME.log_path if _RUNTIME else None
-            raise RuntimeError(f"the local Prefect server stopped at start-up (exit code "
+            raise PrefectError(f"the local Prefect server stopped at start-up (exit code "
                                f"{_SERVER.returncode}); see {log}")
         try:
             with urllib.request.urlopen(f"{url}/health", timeout=2) as reply:
@@ -218,7 +242,7 @@ def _wait_for_local_server(url: str, timeout_s: float) -> None:
         except (urllib.error.URLError, ConnectionError, TimeoutError, OSError):
             pass
         if time.monotonic() > deadline:
-            raise RuntimeError(f"the local Prefect server did not answer within {timeout_s:g} s; "
+            raise PrefectError(f"the local Prefect server did not answer within {timeout_s:g} s; "
                                f"see {_RUNTIME.log_path if _RUNTIME else 'its log'}")
         time.sleep(0.1)
 
@@ -265,6 +289,11 @@ def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S) -> float:
     """Wait until the API answers (starting Prefect's ephemeral one if needed); return seconds.
 
     Also makes sure the ``dome`` concurrency limit exists before any flow needs it.
+
+    Raises
+    ------
+    PrefectError
+        The local server stopped or did not answer in ``timeout_s``, or no API answers.
     """
     if timeout_s <= 0:
         raise ValueError(f"timeout_s must be positive, got {timeout_s}")
@@ -280,7 +309,7 @@ def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S) -> float:
         from prefect.settings import PREFECT_API_URL
 
         where = PREFECT_API_URL.value() or "the ephemeral server"
-        raise RuntimeError(f"no Prefect API answers at {where}: {exc}") from None
+        raise PrefectError(f"no Prefect API answers at {where}: {exc}") from None
     export_api_url()
     ensure_dome_limit()
     return time.perf_counter() - started

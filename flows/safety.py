@@ -2,7 +2,7 @@
 
 - :func:`dome_lock` holds the one slot of Prefect's global concurrency limit ``dome`` while a
   flow run talks to the dome; a second run waits for it, up to ``timeout_s``, then fails with
-  :class:`DomeBusyError` naming the runs that hold the dome. The holder's pid is written to
+  :class:`flows.errors.DomeBusyError` naming the runs that hold the dome. The holder's pid is written to
   ``$PREFECT_HOME/dome-owner.json``: a local Prefect server keeps its leases in memory, so a
   process killed while it held the dome would leave the slot taken for good; the next run on
   the same machine sees that the owner is dead and frees the slot (:func:`release_stale_slot`).
@@ -39,8 +39,10 @@ from pathlib import Path
 from collections.abc import Iterator
 from typing import Any
 
-from dome.errors import DomeConnectionError, DomeError
+from dome.errors import DomeConnectionError
+from flows.errors import DomeBusyError
 from flows.runtime import DOME_LIMIT, ensure_dome_limit
+from formats.durable import write_text
 
 __all__ = [
     "DomeBusyError",
@@ -61,10 +63,6 @@ DOME_FLOWS = ("capture-session",)
 LEASE_S = 60.0
 
 _log = logging.getLogger("rtiflow.safety")
-
-
-class DomeBusyError(DomeError):
-    """Another flow run owns the dome and did not release it in time."""
 
 
 def retry_transient(task: Any, task_run: Any, state: Any) -> bool:
@@ -133,9 +131,7 @@ def _write_owner(path: Path) -> None:
     ctx = FlowRunContext.get()
     record = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
               "flow_run": ctx.flow_run.name if ctx and ctx.flow_run else None}
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record), encoding="utf-8")
-    os.replace(tmp, path)
+    write_text(path, json.dumps(record))
 
 
 def _remove_owner(path: Path) -> None:

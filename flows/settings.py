@@ -8,7 +8,9 @@ Examples
 --------
 >>> CaptureSpec(leds=16, size=(160, 120)).simulate
 True
->>> PipelineSettings(method="ycc").encode_options()["planes"] is None
+>>> PipelineSettings(method="ycc").encode_options().ycc_planes
+(6, 6)
+>>> PipelineSettings().quality == EncodeOptions.quality
 True
 >>> try:
 ...     PipelineSettings(lights="profile")
@@ -25,9 +27,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["CaptureSpec", "PipelineSettings", "check_session_id", "new_session_id", "parse_size"]
+from encode.options import METHODS, EncodeOptions
 
-METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
+__all__ = ["CaptureSpec", "PipelineSettings", "check_session_id", "new_session_id", "parse_size"]
 
 
 def new_session_id(prefix: str = "") -> str:
@@ -147,6 +149,9 @@ class PipelineSettings(BaseModel):
         Hold out every k-th light from the fit, to measure quality at unseen lights.
     develop_workers, encode_workers : int
         Threads of the development and of the encoder inside one task.
+
+    The encoding fields (method, planes, quality, holdout, encode_workers) take their defaults
+    from :class:`encode.options.EncodeOptions`, which also checks them.
     title : str, optional
         Title of the published page (default: the session's object name or id).
     keep_versions : int
@@ -158,12 +163,12 @@ class PipelineSettings(BaseModel):
     lights: Literal["spheres", "profile"] = "spheres"
     profile: str | None = None
     profile_version: int | None = None
-    method: Literal["ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"] = "rbf"
-    planes: int | None = None
-    quality: int = Field(90, ge=1, le=100)
-    holdout: int | None = Field(None, ge=2)
+    method: Literal[METHODS] = EncodeOptions.method
+    planes: int | None = EncodeOptions.planes
+    quality: int = Field(EncodeOptions.quality, ge=1, le=100)
+    holdout: int | None = Field(EncodeOptions.holdout, ge=2)
     develop_workers: int = Field(2, ge=1)
-    encode_workers: int = Field(2, ge=1)
+    encode_workers: int = Field(EncodeOptions.workers, ge=1)
     title: str | None = None
     keep_versions: int = Field(5, ge=1)
 
@@ -171,20 +176,13 @@ class PipelineSettings(BaseModel):
     def _check(self) -> PipelineSettings:
         if self.lights == "profile" and not self.profile:
             raise ValueError("lights='profile' needs a profile path")
-        from encode.encoder import check_options
-
-        check_options(method=self.method, planes=self.planes, quality=self.quality,
-                      holdout=self.holdout, workers=self.encode_workers)
+        self.encode_options()  # an OptionError (a ValueError) names the option
         return self
 
-    def encode_options(self) -> dict:
-        """Keyword options for :func:`encode.encoder.encode_folder_to`."""
-        return {
-            "planes": self.planes,
-            "quality": self.quality,
-            "holdout": self.holdout,
-            "workers": self.encode_workers,
-        }
+    def encode_options(self) -> EncodeOptions:
+        """The options of :func:`encode.encoder.encode_folder_to`, the others at their defaults."""
+        return EncodeOptions(method=self.method, planes=self.planes, quality=self.quality,
+                             holdout=self.holdout, workers=self.encode_workers)
 
     def fingerprint_fields(self) -> dict:
         """The settings that change what is published (worker counts do not)."""

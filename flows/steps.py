@@ -1,31 +1,37 @@
 """The steps of the pipeline on a session folder, as plain functions (no Prefect).
 
-Each step reads its inputs from the session folder (DESIGN §2), calls one library function and
-writes its outputs back there (or into the site), returning paths. The Prefect tasks of
-:mod:`flows.tasks` are thin wrappers around these; ``rtiflow demo --no-prefect`` and the
+Each step reads its inputs from the session folder (docs/architecture.md, "Session folder"),
+calls the library and writes its outputs back there (or into the site), returning paths. The
+order they run in is declared once, in :mod:`flows.pipeline`; the Prefect tasks of
+:mod:`flows.tasks` are thin wrappers around these, and ``rtiflow demo --no-prefect`` and the
 benchmark run them directly, which is how Prefect's overhead is measured.
 
-===============  =================================================================  ==================
-step             library call                                                       writes
-===============  =================================================================  ==================
-capture          :func:`dome.capture.simulate_capture` / ``capture`` / ``resume``    raw/, journal
-develop          :func:`dome.develop.develop_session`                               developed/
-calibrate        :func:`calib.calibrate.calibrate`                                  lights.lp, calib.json
-profile lights   :func:`calib.profile.read_profile`                                 lights.lp, lights.json
-new profile      :func:`calib.calibrate.calibrate`, then ``add_profile_version``      profile version N
-encode           :func:`encode.encoder.encode_folder_to`                            encoded/<method>/
-evaluate         :func:`encode.quality.evaluate_bundle`                             quality.json
-publish          :func:`publish.site.publish_bundle`                                SITE/<object-id>/
-===============  =================================================================  ==================
+===============  ====================================================================  ==================
+step             library call                                                          writes
+===============  ====================================================================  ==================
+capture          :func:`dome.capture.simulate_capture` / ``capture`` / ``resume``       raw/, journal
+develop          :func:`dome.develop.develop_session`                                  developed/
+calibrate        :func:`calib.calibrate.calibrate`, :func:`calib.outputs.write_calibration`  lights.lp, calib.json
+profile lights   :func:`calib.profile.read_profile`                                    lights.lp, lights.json
+new profile      :func:`calib.calibrate.calibrate`, then ``add_profile_version``         profile version N
+encode           :func:`encode.encoder.encode_folder_to`                               encoded/<method>/
+evaluate         :func:`encode.evaluation.evaluate_folder`                             quality.json
+publish          :func:`publish.site.publish_bundle`                                   SITE/<object-id>/
+record           :func:`flows.fingerprint.write_record`                                published.json
+===============  ====================================================================  ==================
 
 A recalibration never loses the lights it replaces: the previous ``lights.lp``, ``calib.json``
 and ``lights.json`` are copied to ``calib-history/NNN/`` first.
+
+Examples
+--------
+>>> object_id_for("captures/coin-17")
+'coin-17'
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -34,22 +40,22 @@ from pathlib import Path
 import numpy as np
 
 from calib.calibrate import calibrate
-from calib.io import ImageStack, led_indices, list_images, stage_bytes
-from calib.lp import format_lp, read_lp
+from calib.io import ImageStack, led_indices, list_images
+from calib.outputs import write_calibration
 from calib.profile import add_profile_version, profile_from_calibration, read_profile
-from calib.report import calibration_document, contact_sheet_png
 from dome.capture import capture, resume_session, simulate_capture, start_session
 from dome.develop import develop_session
 from dome.sequencer import CaptureSettings
-from dome.errors import CaptureError, SessionError
 from dome.session import load_session
 from encode.bundle import read_bundle
-from encode.colour import srgb_decode
 from encode.encoder import encode_folder_to
-from encode.images import read_image
-from encode.quality import evaluate_bundle
+from encode.evaluation import evaluate_folder
 from encode.report import write_quality_json
+from flows import fingerprint as fp
+from flows.errors import StepError
 from flows.settings import CaptureSpec, PipelineSettings
+from formats.durable import write_files
+from formats.lp import format_lp, read_lp
 from publish.site import publish_bundle, validate_object_id
 
 __all__ = [
@@ -64,6 +70,7 @@ __all__ = [
     "profile_lights_step",
     "profile_step",
     "publish_step",
+    "record_step",
 ]
 
 Progress = Callable[[int, int], None] | None
@@ -75,8 +82,25 @@ HISTORY_DIR = "calib-history"
 def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Progress = None) -> Path:
     """Shoot a session, or the frames it still misses when ``captures/session_id`` exists.
 
-    Returns the session folder. Raises :class:`dome.errors.CaptureError` when the session is
-    left incomplete (missing LEDs: run it again to resume).
+    Parameters
+    ----------
+    captures : path-like
+        Folder of the session folders.
+    spec : CaptureSpec
+        What to shoot, on the simulated or a real dome.
+    session_id : str
+        Folder name of the session.
+    progress : callable(done, total), optional
+
+    Returns
+    -------
+    Path
+        The session folder.
+
+    Raises
+    ------
+    StepError
+        The session is left incomplete (missing LEDs: run it again to resume).
     """
     folder = Path(captures) / session_id
     if (folder / "session.json").exists():
@@ -99,7 +123,7 @@ def capture_step(captures, spec: CaptureSpec, *, session_id: str, progress: Prog
         )
         result = capture(folder, progress=progress)
     if result.state != "complete":
-        raise CaptureError(f"{folder}: capture {result.state}: {result.summary()}")
+        raise StepError(f"{folder}: capture {result.state}: {result.summary()}")
     return Path(result.session_dir)
 
 
@@ -113,7 +137,7 @@ def develop_step(session_dir, *, workers: int = 2, progress: Progress = None) ->
 def _developed(folder: Path) -> list[Path]:
     paths = list_images(folder / "developed")
     if not paths:
-        raise SessionError(f"{folder / 'developed'}: no developed frames (run the develop step)")
+        raise StepError(f"{folder / 'developed'}: no developed frames (run the develop step)")
     return paths
 
 
@@ -133,34 +157,14 @@ def _archive_lights(folder: Path) -> Path | None:
     return target
 
 
-def _write_all(outputs: list[tuple[Path, bytes]]) -> None:
-    """Write every file through a temporary name, then rename them all."""
-    staged = []
-    try:
-        for path, data in outputs:
-            staged.append((stage_bytes(path, data), path))
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in staged:
-            tmp.unlink(missing_ok=True)
-
-
 def _calibrate(folder: Path, spheres, progress: Progress):
     """Calibrate the developed frames of ``folder``; write lights.lp, calib.json, the sheet."""
     paths = _developed(folder)
     stack = ImageStack(paths)
     cal = calibrate(stack, names=stack.names, spheres=spheres, progress=progress)
-    keep = np.asarray(cal.valid, bool)
-    names = [f"developed/{p.name}" for p, k in zip(paths, keep) if k]
-    document = calibration_document(cal, source="developed", lp_name=LIGHTS_FILE)
     _archive_lights(folder)
     (folder / "lights.json").unlink(missing_ok=True)
-    _write_all([
-        (folder / LIGHTS_FILE, format_lp(names, cal.directions[keep]).encode("utf-8")),
-        (folder / "calib.json", (json.dumps(document, indent=2, allow_nan=False) + "\n").encode()),
-        (folder / "calib-contact.png", contact_sheet_png(cal)),
-    ])
+    write_calibration(folder / LIGHTS_FILE, cal, [f"developed/{p.name}" for p in paths], source="developed")
     return cal, paths
 
 
@@ -201,12 +205,12 @@ def profile_lights_step(session_dir, profile, *, version: int | None = None) -> 
     try:
         directions = np.array([chosen.direction(led) for led in leds])
     except (KeyError, ValueError, IndexError) as exc:
-        raise SessionError(f"{folder}: dome profile {profile} lacks an LED of the session: {exc}") from None
+        raise StepError(f"{folder}: dome profile {profile} lacks an LED of the session: {exc}") from None
     record = {"source": "profile", "profile": str(Path(profile).resolve()), "version": chosen.version}
     _archive_lights(folder)
     for stale in ("calib.json", "calib-contact.png"):
         (folder / stale).unlink(missing_ok=True)
-    _write_all([
+    write_files([
         (folder / LIGHTS_FILE, format_lp([f"developed/{p.name}" for p in paths], directions).encode()),
         (folder / "lights.json", (json.dumps(record, indent=2) + "\n").encode()),
     ])
@@ -223,7 +227,7 @@ def lit_frames(session_dir) -> tuple[list[Path], np.ndarray]:
     paths = [folder / name for name in light_file.names]
     missing = [str(p) for p in paths if not p.is_file()]
     if missing:
-        raise SessionError(f"{folder / LIGHTS_FILE} names frames that do not exist: {missing[:3]}")
+        raise StepError(f"{folder / LIGHTS_FILE} names frames that do not exist: {missing[:3]}")
     return paths, light_file.directions
 
 
@@ -233,8 +237,8 @@ def encode_step(session_dir, settings: PipelineSettings, *, progress: Progress =
     paths, lights = lit_frames(folder)
     out = folder / "encoded" / settings.method
     out.parent.mkdir(exist_ok=True)
-    return Path(encode_folder_to(out, paths, lights, method=settings.method,
-                                 overwrite=True, progress=progress, **settings.encode_options()))
+    return Path(encode_folder_to(out, paths, lights, settings.encode_options(), overwrite=True,
+                                 progress=progress))
 
 
 def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path:
@@ -242,18 +246,7 @@ def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path
     folder = Path(session_dir)
     bundle = read_bundle(bundle_dir)
     paths, lights = lit_frames(folder)
-    record = bundle.info.extra.get("holdout") if isinstance(bundle.info.extra, dict) else None
-    held = [int(i) for i in record.get("indices", [])] if isinstance(record, dict) else []
-    linear = bundle.info.colorprofile == "RGB"
-    space = bundle.info.extra.get("input_space", "auto")
-    space = space if space in ("srgb", "linear") else "auto"
-
-    def load(i: int) -> np.ndarray:
-        image = read_image(paths[i], space=space)
-        return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
-
-    result = evaluate_bundle(bundle, load, lights, names=[p.name for p in paths],
-                             holdout=held, progress=progress)
+    result = evaluate_folder(bundle, paths, lights, progress=progress)  # the held-out lights it records
     result["bundle"]["path"] = str(bundle_dir)
     return Path(write_quality_json(folder / "quality.json", result))
 
@@ -282,3 +275,29 @@ def publish_step(session_dir, bundle_dir, site_dir, settings: PipelineSettings) 
         "tiled": bool(result.tiled),
         "published": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+
+
+def record_step(session_dir, settings: PipelineSettings, site_dir, published: dict, *,
+                fingerprint: str | None = None) -> Path:
+    """Write ``published.json``: what was published, with the session's fingerprint.
+
+    Parameters
+    ----------
+    session_dir : path-like
+    settings : PipelineSettings
+        The settings it was processed with (part of the fingerprint).
+    site_dir : path-like
+        The site it was published into.
+    published : dict
+        What :func:`publish_step` returned.
+    fingerprint : str, optional
+        The fingerprint computed before the work (a batch pass); by default it is computed now.
+
+    Returns
+    -------
+    Path
+        The record's path.
+    """
+    record = fp.make_record(session_dir, settings, site_dir=site_dir, published=published,
+                            fingerprint_hex=fingerprint)
+    return fp.write_record(session_dir, record)

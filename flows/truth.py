@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.io import led_indices
-from calib.lp import read_lp
+from formats.lp import read_lp
 from dome import scene as dome_scene
 from dome.camera import simulated_scene
 

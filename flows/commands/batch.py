@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from flows.commands import HelpFormatter
+from flows.errors import BatchError, InputFolderError, OptionError
 from flows.launch import (
     add_prefect_options,
     add_settings_options,
@@ -36,7 +37,7 @@ from flows.launch import (
 
 DEPLOYMENT = "nightly"
 NO_SERVER = (
-    "--serve needs a running Prefect server, and only the ephemeral local API is available: "
+    "needs a running Prefect server, and only the ephemeral local API is available: "
     "start one with `prefect server start`, then pass --api-url http://127.0.0.1:4200/api "
     "(or export PREFECT_API_URL)"
 )
@@ -63,7 +64,10 @@ def register(subparsers) -> None:
 
 
 def check_cron(text: str) -> str:
-    """Return ``text`` if it is a valid cron expression, else raise ValueError naming it."""
+    """Return ``text`` if it is a valid cron expression, else raise OptionError naming ``--cron``.
+
+    Imports Prefect: call it once Prefect is prepared.
+    """
     from pydantic import ValidationError
 
     from prefect.client.schemas.schedules import CronSchedule
@@ -71,31 +75,21 @@ def check_cron(text: str) -> str:
     try:
         CronSchedule(cron=text)
     except ValidationError:
-        raise ValueError(f"--cron {text!r} is not a cron expression (minute hour day month weekday)") from None
+        raise OptionError("--cron", f"{text!r} is not a cron expression (minute hour day month weekday)") from None
     return text
 
 
 def run(args) -> int:
-    """Run one pass, or serve it on a schedule; return the exit code."""
-    try:
-        settings = settings_from(args)
-        choice = runner_choice(args)
-        if not Path(args.captures).is_dir():
-            raise ValueError(f"captures folder {args.captures} does not exist")
-    except ValueError as exc:
-        say("batch", f"error: {exc}")
-        return 2
+    """Run one pass, or serve it on a schedule; return the exit code (1: some captures failed)."""
+    settings = settings_from(args)
+    choice = runner_choice(args)
+    if not Path(args.captures).is_dir():
+        raise InputFolderError(f"captures folder {args.captures} does not exist")
     if args.serve and not (args.api_url or os.environ.get("PREFECT_API_URL")):
-        say("batch", f"error: {NO_SERVER}")
-        return 2
-    try:
-        start_prefect(args)
-        if args.serve:
-            check_cron(args.cron)
-    except (RuntimeError, ValueError) as exc:
-        say("batch", f"error: {exc}")
-        return 2
+        raise OptionError("--serve", NO_SERVER)
+    start_prefect(args)
     if args.serve:
+        check_cron(args.cron)
         return _serve(args, settings, choice)
     return _one_pass(args, settings, choice)
 
@@ -103,7 +97,7 @@ def run(args) -> int:
 def _one_pass(args, settings, choice) -> int:
     from flows import tasks
     from flows.bars import StepBars
-    from flows.batch import BatchError, process_pending
+    from flows.batch import process_pending
     from flows.dask import make_task_runner
 
     flow = process_pending.with_options(task_runner=make_task_runner(choice))
@@ -144,7 +138,8 @@ def _serve(args, settings, choice) -> int:
 
 
 def runtime_url() -> str:
-    """The Prefect API this process talks to."""
+    """The Prefect API this process talks to (as :func:`flows.runtime.configure` chose it)."""
     from flows import runtime
 
-    return runtime.configure().api_url or "?"
+    chosen = runtime.current()
+    return (chosen.api_url if chosen is not None else None) or "?"

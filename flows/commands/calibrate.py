@@ -19,21 +19,17 @@ Examples
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from calib.calibrate import calibrate
 from calib.direction import Camera
-from calib.dome import DomeFile, format_dome, spherical_positions
-from calib.errors import CalibrationError
-from calib.io import ImageStack, led_indices, list_images, read_image, read_lens, stage_bytes
-from calib.lp import format_lp
+from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
+from calib.outputs import dome_file, lp_names, write_calibration
 from calib.profile import add_profile_version, profile_from_calibration, profile_versions
-from calib.report import calibration_document, contact_sheet_png
 from flows.commands import HelpFormatter
+from flows.errors import OptionError
 from flows.progress import progress_bar
 
 
@@ -102,7 +98,8 @@ def register(subparsers) -> None:
 
 def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
     if (args.focal_mm is None) != (args.sensor_width_mm is None):
-        raise CalibrationError("give both --focal-mm and --sensor-width-mm for the perspective model, or neither")
+        given = "--focal-mm" if args.focal_mm is not None else "--sensor-width-mm"
+        raise OptionError(given, "give both --focal-mm and --sensor-width-mm for the perspective model, or neither")
     if args.focal_mm is not None:
         return Camera.from_lens(args.focal_mm, args.sensor_width_mm, width), "command line"
     lens = None if args.no_exif else read_lens(first)
@@ -111,23 +108,13 @@ def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
     return Camera(), "orthographic (no focal length)"
 
 
-def _entry_names(paths, lp_path: Path) -> list[str]:
-    """Image names for the .lp: relative to its folder when below it, else absolute."""
-    folder = lp_path.resolve().parent
-    names = []
-    for path in paths:
-        path = path.resolve()
-        names.append(path.relative_to(folder).as_posix() if path.is_relative_to(folder) else path.as_posix())
-    return names
-
-
 def run(args) -> int:
-    """Run the calibration; return the exit code (errors propagate as CalibrationError)."""
+    """Run the calibration and write its files; return the exit code."""
     lp_path = Path(args.output)
     if lp_path.suffix.lower() != ".lp":
-        raise CalibrationError(f"{lp_path}: the output must be an .lp file")
+        raise OptionError("-o", f"the output must be an .lp file, got {lp_path}")
     if args.min_lights < 1:
-        raise CalibrationError(f"--min-lights must be at least 1, not {args.min_lights}")
+        raise OptionError("--min-lights", f"must be at least 1, got {args.min_lights}")
     if args.profile_out and Path(args.profile_out).exists():
         profile_versions(args.profile_out)  # a broken profile fails here, before any work
     paths = list_images(args.input, exclude=args.exclude)
@@ -142,41 +129,13 @@ def run(args) -> int:
             refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch,
             dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm and pixel_size else None, progress=report,
         )
-    entry_names = _entry_names(paths, lp_path)
-    keep = cal.valid
-    lp_text = format_lp([n for n, k in zip(entry_names, keep) if k], cal.directions[keep])
-    document = calibration_document(cal, source=str(Path(args.input)), lp_name=lp_path.name)
-    document["camera"]["source"] = camera_source
-    outputs = [
-        (lp_path, lp_text.encode("utf-8")),
-        (lp_path.parent / "calib.json", (json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8")),
-        (lp_path.parent / "calib-contact.png", contact_sheet_png(cal)),
-    ]
+    dome = None
     if args.dome_out:
-        positions = cal.positions_mm
-        dome = DomeFile(
-            directions=cal.directions[keep],
-            positions_sphere=spherical_positions(cal.directions[keep], args.dome_diameter_mm) if args.dome_diameter_mm else None,
-            positions_3d=positions[keep] if positions is not None and np.isfinite(positions[keep]).all() else None,
-            label=lp_path.stem,
-            notes=f"rtiflow calibrate {Path(args.input)}",
-            image_width_mm=args.image_width_mm or 0.0,
-            dome_diameter_mm=args.dome_diameter_mm or 0.0,
-            light_configuration="directional",
-        )
-        outputs.append((Path(args.dome_out), format_dome(dome).encode("utf-8")))
-    staged = []
-    try:
-        for path, data in outputs:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            staged.append((stage_bytes(path, data), Path(path)))
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    except OSError as exc:
-        raise CalibrationError(f"{exc.filename or lp_path.parent}: cannot write the results ({exc.strerror or exc})") from None
-    finally:
-        for tmp, _ in staged:
-            tmp.unlink(missing_ok=True)
+        dome = (args.dome_out, dome_file(cal, dome_diameter_mm=args.dome_diameter_mm,
+                                         image_width_mm=args.image_width_mm, label=lp_path.stem,
+                                         notes=f"rtiflow calibrate {Path(args.input)}"))
+    written = write_calibration(lp_path, cal, lp_names(paths, lp_path), source=str(Path(args.input)),
+                                camera_source=camera_source, dome=dome)
     if args.profile_out:
         gains = None if cal.gains is None else np.where(np.isfinite(cal.gains), cal.gains, 1.0)
         profile = profile_from_calibration(
@@ -185,7 +144,7 @@ def run(args) -> int:
         )
         added = add_profile_version(args.profile_out, profile)
         print(f"added version {added.version} to {args.profile_out}")
-    summary = document["summary"]
+    summary = written.document["summary"]
     spread = f", spheres agree to {summary['mean_spread_deg']:.3f} deg mean" if summary.get("mean_spread_deg") is not None else ""
     print(f"calibrated {summary['valid']} of {summary['frames']} images from {summary['spheres']} sphere(s){spread}")
     for name, reason in cal.rejected.items():

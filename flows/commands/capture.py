@@ -12,8 +12,8 @@ On the simulated dome and camera (a pty firmware simulator, DNGs of a synthetic 
 
 The session folder is printed on stdout as soon as it exists; the progress bar and the summary
 go to stderr. Exit code 0 when every LED has a frame (dead LEDs are named), 1 when some are
-still missing (resume), 2 with one line on a bad profile, an unreachable port or a device that
-does not answer the handshake.
+still missing (resume), 2 with one line on a bad option, a bad profile, an unreachable port or a
+device that does not answer the handshake.
 
 Examples
 --------
@@ -32,34 +32,45 @@ import argparse
 import sys
 from pathlib import Path
 
-from calib.errors import CalibrationError
 from calib.profile import read_profile
 from dome.capture import ALL_FAULTS, capture, resume_session, simulate_capture, start_session
 from dome.driver import Dome
-from dome.errors import CaptureError
 from dome.sequencer import CaptureSettings
 from dome.session import load_session
 from flows.commands import HelpFormatter
+from flows.errors import FlowsError, OptionError
 from flows.progress import progress_bar
 
 
-class ProfileError(CaptureError):
-    """A dome profile that cannot be used for a capture."""
+class ProfileError(FlowsError):
+    """A dome profile that does not fit the dome it is used with."""
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """Return ``(width, height)`` from ``WxH``."""
+def parse_size(text: str, *, option: str = "--size") -> tuple[int, int]:
+    """Return ``(width, height)`` from ``WxH``; :class:`OptionError` naming ``option`` otherwise.
+
+    Examples
+    --------
+    >>> parse_size("160x120")
+    (160, 120)
+    """
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise CaptureError(f"--size must be WIDTHxHEIGHT (e.g. 160x120), got {text!r}") from None
+        raise OptionError(option, f"must be WIDTHxHEIGHT (e.g. 160x120), got {text!r}") from None
     if width < 32 or height < 32 or width % 2 or height % 2:
-        raise CaptureError(f"--size must be even and at least 32x32, got {text!r}")
+        raise OptionError(option, f"must be even and at least 32x32, got {text!r}")
     return width, height
 
 
-def parse_faults(text: str | None) -> list[str]:
-    """Return the fault kinds of a comma-separated list (``all`` for every kind)."""
+def parse_faults(text: str | None, *, option: str = "--faults") -> list[str]:
+    """Return the fault kinds of a comma-separated list (``all`` for every kind).
+
+    Examples
+    --------
+    >>> parse_faults("unplug, garbage"), parse_faults("")
+    (['unplug', 'garbage'], [])
+    """
     if not text:
         return []
     if text == "all":
@@ -67,20 +78,19 @@ def parse_faults(text: str | None) -> list[str]:
     faults = [f.strip() for f in text.split(",") if f.strip()]
     unknown = [f for f in faults if f not in ALL_FAULTS]
     if unknown:
-        raise CaptureError(f"--faults: unknown kind {', '.join(unknown)}; "
-                           f"choose from {', '.join(ALL_FAULTS)} or 'all'")
+        raise OptionError(option, f"unknown kind {', '.join(unknown)}; choose from {', '.join(ALL_FAULTS)} or 'all'")
     return faults
 
 
 def read_profile_leds(path: Path) -> tuple[list[int], dict]:
     """Return the LED indices of a dome profile (docs/dome-profile.md) and a reference to it.
 
-    Raises :class:`ProfileError` (a DomeError: one line, exit code 2) for a bad profile.
+    Raises
+    ------
+    CalibrationError
+        The profile cannot be read (one line, exit code 2).
     """
-    try:
-        profile = read_profile(path)
-    except CalibrationError as exc:
-        raise ProfileError(str(exc)) from exc
+    profile = read_profile(path)
     leds = [int(i) for i in profile.leds]
     return leds, {"path": str(Path(path).resolve()), "version": profile.version,
                   "source": profile.source}
@@ -128,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.resume:
         data = load_session(args.resume)
         if data.get("settings", {}).get("simulate"):
-            raise CaptureError(f"{args.resume} is a simulated session: add --simulate")
+            raise OptionError("--resume", f"{args.resume} is a simulated session: add --simulate")
         _announce(args.resume)
         with progress_bar(f"capture {args.resume.name}") as report:
             result = capture(args.resume, port=args.port,
@@ -146,9 +156,9 @@ def _run_simulated(args) -> object:
         with progress_bar(f"capture {args.resume.name}") as report:
             return resume_session(args.resume, progress=report)
     if args.out is None:
-        raise CaptureError("--out CAPTURES is required for a new session")
+        raise OptionError("--out", "CAPTURES is required for a new session")
     if not 1 <= args.leds <= 9999:
-        raise CaptureError(f"--leds must be in 1..9999, got {args.leds}")
+        raise OptionError("--leds", f"must be in 1..9999, got {args.leds}")
     size, faults = parse_size(args.size), parse_faults(args.faults)
     with progress_bar("capture (simulated)") as report:
         return simulate_capture(args.out, leds=args.leds, size=size, faults=faults,
@@ -156,20 +166,28 @@ def _run_simulated(args) -> object:
                                 progress=report, on_session=_announce)
 
 
+def _capture_settings(args) -> CaptureSettings:
+    """The sequencer's settings from the options, each checked on its own to name its flag."""
+    values = {"level": ("--level", args.level), "pulse_ms": ("--pulse-ms", args.pulse_ms),
+              "frame_timeout_s": ("--frame-timeout", args.frame_timeout)}
+    for field, (flag, value) in values.items():
+        try:
+            CaptureSettings(**{field: value})
+        except ValueError as exc:
+            raise OptionError(flag, str(exc)) from None
+    return CaptureSettings(**{field: value for field, (_, value) in values.items()})
+
+
 def _run_dome(args) -> object:
     missing = [flag for flag, value in (("--port", args.port), ("--profile", args.profile),
                                         ("--hot-folder", args.hot_folder), ("--out", args.out))
                if not value]
     if missing:
-        raise CaptureError(f"a capture needs {', '.join(missing)} (or --simulate, or --resume)")
+        raise OptionError(missing[0], f"missing: a capture needs {', '.join(missing)} (or --simulate, or --resume)")
     leds, profile = read_profile_leds(args.profile)
     if not args.hot_folder.is_dir():
-        raise CaptureError(f"hot folder {args.hot_folder} does not exist")
-    try:
-        settings = CaptureSettings(level=args.level, pulse_ms=args.pulse_ms,
-                                   frame_timeout_s=args.frame_timeout)
-    except ValueError as exc:
-        raise CaptureError(str(exc)) from None
+        raise OptionError("--hot-folder", f"{args.hot_folder} does not exist")
+    settings = _capture_settings(args)
     with Dome.open(args.port) as dome:  # port and handshake checked before any folder is made
         if max(leds) > dome.n_leds:
             raise ProfileError(f"dome profile {args.profile} uses LED {max(leds)} but the dome on "

@@ -26,16 +26,23 @@ import time
 from pathlib import Path
 
 from flows.commands import HelpFormatter
+from flows.errors import OptionError
 from flows.launch import (
     add_prefect_options,
     ask_on_terminal,
     begin_prefect,
     runner_choice,
-    say,
     start_prefect,
+    validation_error,
 )
+from formats.durable import write_text
 
 DEFAULT_ROOT = Path("rtiflow-demo")
+
+#: The fields of :class:`CaptureSpec` and :class:`PipelineSettings` that the demo's options set.
+#: ``ycc_planes`` is the encoder's split of ``--planes`` for ``ycc`` (checked under that name).
+FLAGS = {"leds": "--leds", "size": "--size", "seed": "--seed", "faults": "--faults",
+         "method": "--method", "planes": "--planes", "ycc_planes": "--planes", "holdout": "--holdout"}
 
 
 def register(subparsers) -> None:
@@ -73,38 +80,39 @@ def register(subparsers) -> None:
 
 
 def _inputs(args):
+    """The capture spec and the settings the options ask for; OptionError naming a bad one."""
     from pydantic import ValidationError
 
+    from flows.commands.capture import parse_faults
     from flows.settings import CaptureSpec, PipelineSettings, check_session_id, parse_size
 
-    size = parse_size(args.size)
+    try:
+        size = parse_size(args.size)
+    except ValueError as exc:
+        raise OptionError("--size", str(exc)) from None
     if args.session_id is not None:
-        check_session_id(args.session_id)
-    faults = [f.strip() for f in args.faults.split(",") if f.strip()]
+        try:
+            check_session_id(args.session_id)
+        except ValueError as exc:
+            raise OptionError("--session-id", str(exc)) from None
+    faults = parse_faults(args.faults)
     if args.holdout is not None and args.holdout != 0 and args.holdout < 2:
-        raise ValueError(f"--holdout must be 0 or at least 2, got {args.holdout}")
+        raise OptionError("--holdout", f"must be 0 or at least 2, got {args.holdout}")
     try:
         spec = CaptureSpec(leds=args.leds, size=size, seed=args.seed, faults=faults,
                            object_name="simulated scene")
         settings = PipelineSettings(method=args.method, planes=args.planes,
                                     holdout=args.holdout or None)
-    except ValidationError as exc:  # say which value is wrong, in one line
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ()))
-        message = str(first.get("msg", "")).removeprefix("Value error, ")
-        raise ValueError(f"--{where.replace('_', '-')}: {message}" if where else message) from None
+    except ValidationError as exc:
+        raise validation_error(exc, FLAGS) from None
     return spec, settings
 
 
 def run(args) -> int:
     """Run the demo; return the exit code."""
     started = time.perf_counter()
-    try:
-        spec, settings = _inputs(args)
-        choice = runner_choice(args)
-    except ValueError as exc:
-        say("demo", f"error: {exc}")
-        return 2
+    spec, settings = _inputs(args)
+    choice = runner_choice(args)
     booting = None if args.no_prefect else begin_prefect(args)
     from flows.bars import StepBars
     from flows.settings import new_session_id
@@ -121,11 +129,7 @@ def run(args) -> int:
                                             session_id=session_id, progress=bars)
             run_s = time.perf_counter() - begun
     else:
-        try:
-            summary, startup, api, run_s = _run_flow(args, spec, settings, choice, session_id, booting)
-        except RuntimeError as exc:  # no Prefect API: say so in one line
-            say("demo", f"error: {exc}")
-            return 2
+        summary, startup, api, run_s = _run_flow(args, spec, settings, choice, session_id, booting)
     total = time.perf_counter() - started
     from flows.summary import format_summary
 
@@ -133,7 +137,7 @@ def run(args) -> int:
     if args.json:
         document = {"mode": "library" if args.no_prefect else "prefect", "total_s": total,
                     "run_s": run_s, "prefect_startup_s": startup, "api": api, "summary": summary}
-        Path(args.json).write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+        write_text(args.json, json.dumps(document, indent=2) + "\n")
     return 0
 
 

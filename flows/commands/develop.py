@@ -26,23 +26,29 @@ import sys
 from pathlib import Path
 
 from dome.develop import develop_session
-from dome.errors import DevelopError
 from flows.commands import HelpFormatter
+from flows.errors import OptionError
 from flows.progress import progress_bar
 
 
 def parse_wb(text: str | None) -> list[float] | None:
-    """Return four white-balance multipliers from ``R,G,B,G2`` (or ``R,G,B``)."""
+    """Return four white-balance multipliers from ``R,G,B,G2`` (or ``R,G,B``).
+
+    Raises
+    ------
+    OptionError
+        Naming ``--wb``, when the text is not 3 or 4 positive numbers.
+    """
     if text is None:
         return None
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise DevelopError(f"--wb must be numbers R,G,B[,G2], got {text!r}") from None
+        raise OptionError("--wb", f"must be numbers R,G,B[,G2], got {text!r}") from None
     if len(values) == 3:
         values.append(values[1])
     if len(values) != 4 or min(values) <= 0:
-        raise DevelopError(f"--wb must be 3 or 4 positive numbers, got {text!r}")
+        raise OptionError("--wb", f"must be 3 or 4 positive numbers, got {text!r}")
     return values
 
 
@@ -69,7 +75,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow develop``."""
     if args.workers < 1:
-        raise DevelopError(f"--workers must be at least 1, got {args.workers}")
+        raise OptionError("--workers", f"must be at least 1, got {args.workers}")
     with progress_bar(f"develop {args.session.name}") as report:
         result = develop_session(args.session, workers=args.workers, wb=parse_wb(args.wb),
                                  flat=args.flat, dark=not args.no_dark, output_color=args.color,

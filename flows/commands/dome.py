@@ -36,10 +36,10 @@ from calib.profile import DomeProfile, add_profile_version
 from dome.camera import SimulatedCamera, simulated_leds
 from dome.capture import ALL_FAULTS
 from dome.driver import Dome
-from dome.errors import CaptureError
 from dome.simulator import DOME_FAULTS, Simulator
 from flows.commands import HelpFormatter
 from flows.commands.capture import parse_faults, parse_size
+from flows.errors import FlowsError, OptionError
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -88,9 +88,9 @@ def run(args: argparse.Namespace) -> int:
                   f"round trip {ms:.1f} ms")
         elif args.action == "on":
             if not 1 <= args.led <= info.n_leds:
-                raise CaptureError(f"LED must be in 1..{info.n_leds}, got {args.led}")
+                raise FlowsError(f"LED must be in 1..{info.n_leds}, got {args.led}")
             if not 1 <= args.level <= 255:
-                raise CaptureError(f"--level must be in 1..255, got {args.level}")
+                raise OptionError("--level", f"must be in 1..255, got {args.level}")
             dome.led_on(args.led, level=args.level)
             print(f"LED {args.led} on at level {args.level} for {args.hold:g} s", file=sys.stderr)
             deadline = time.monotonic() + max(0.0, args.hold)
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _simulate(args) -> int:
     if not 1 <= args.leds <= 9999:
-        raise CaptureError(f"--leds must be in 1..9999, got {args.leds}")
+        raise OptionError("--leds", f"must be in 1..9999, got {args.leds}")
     faults = parse_faults(args.faults)
     positions = simulated_leds(args.leds)
     camera = None
@@ -116,7 +116,7 @@ def _simulate(args) -> int:
         camera = SimulatedCamera(args.hot_folder, leds=positions, size=parse_size(args.size),
                                  seed=args.seed, faults=[f for f in faults if f not in DOME_FAULTS])
     elif any(f not in DOME_FAULTS for f in faults):
-        raise CaptureError("camera faults need --hot-folder (the simulated camera)")
+        raise OptionError("--faults", "camera faults need --hot-folder (the simulated camera)")
     simulator = Simulator(leds=args.leds, faults=[f for f in faults if f in DOME_FAULTS],
                           seed=args.seed, on_shutter=camera.trigger if camera else None)
     stop = threading.Event()

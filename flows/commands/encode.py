@@ -14,6 +14,8 @@ Examples
 >>> args = parser.parse_args(["encode", "in", "-o", "out", "--method", "ycc", "--ycc-planes", "6,6"])
 >>> args.method, parse_ycc_planes(args.ycc_planes)
 ('ycc', (6, 6))
+>>> options_from(args).planes, options_from(args).quality  # the defaults are EncodeOptions'
+(18, 95)
 """
 
 from __future__ import annotations
@@ -23,17 +25,19 @@ import re
 import sys
 from pathlib import Path
 
-from calib.lp import read_lp
+from formats.lp import read_lp
 from encode.bundle import read_info
-from encode.encoder import DEFAULT_PLANES, METHODS, check_options, encode_folder_to
-from encode.errors import InputError
+from encode.encoder import encode_folder_to
+from encode.errors import InputError, OptionError
 from encode.images import match_images
+from encode.options import COLORPROFILES, DEFAULT_PLANES, METHODS, SPACES, EncodeOptions, format_sample_budget
 from flows.commands import HelpFormatter
 from flows.inputs import find_lp
 from flows.progress import progress_bar
 
-#: Library option names and the flags that set them, for error messages.
+#: :class:`EncodeOptions` fields and the flags that set them, for error messages.
 FLAGS = {
+    "method": "--method",
     "planes": "--planes",
     "ycc_planes": "--ycc-planes",
     "quality": "--quality",
@@ -41,6 +45,8 @@ FLAGS = {
     "regularisation": "--regularisation",
     "resolution": "--resolution",
     "holdout": "--holdout",
+    "space": "--input-space",
+    "colorprofile": "--colorprofile",
     "sample_budget": "--sample-budget",
     "workers": "--workers",
 }
@@ -60,21 +66,24 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--method", required=True, choices=METHODS, help="encoding")
     parser.add_argument("--planes", type=int, metavar="N", help=f"coefficient planes (defaults: {DEFAULT_PLANES})")
     parser.add_argument("--ycc-planes", metavar="NY,NC", help="ycc: luma and chroma planes (default N/3,N/3)")
-    parser.add_argument("--quality", type=int, default=95, metavar="Q", help="JPEG quality of the planes")
+    parser.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
+                        help="JPEG quality of the planes")
     parser.add_argument("--sigma", type=float, metavar="S",
                         help="rbf kernel / bilinear prior width (default: cross-validated on the lights)")
     parser.add_argument("--regularisation", type=float, metavar="K",
                         help="bilinear Tikhonov weight, or ptm/lptm/hsh ridge weight (0: plain least "
                         "squares); default: cross-validated")
-    parser.add_argument("--resolution", type=int, default=8, metavar="R", help="bilinear grid side")
+    parser.add_argument("--resolution", type=int, default=EncodeOptions.resolution, metavar="R",
+                        help="bilinear grid side")
     parser.add_argument("--holdout", type=int, metavar="K", help="leave every K-th light out of the fit")
-    parser.add_argument("--sample-budget", default="32", metavar="MB",
+    parser.add_argument("--sample-budget", default=format_sample_budget(EncodeOptions.sample_budget), metavar="MB",
                         help="pixel sample for the fit: megabytes, or pixels with a 'px' suffix")
-    parser.add_argument("--workers", type=int, default=2, metavar="N", help="threads for decoding and projecting")
+    parser.add_argument("--workers", type=int, default=EncodeOptions.workers, metavar="N",
+                        help="threads for decoding and projecting")
     parser.add_argument("--lp", type=Path, metavar="FILE", help="the light file (default: the one .lp in INPUT_DIR)")
-    parser.add_argument("--input-space", choices=("auto", "srgb", "linear"), default="auto",
+    parser.add_argument("--input-space", choices=SPACES, default=EncodeOptions.space,
                         help="how the images are encoded (auto: 8-bit sRGB, 16-bit/float linear)")
-    parser.add_argument("--colorprofile", choices=("sRGB", "RGB"), default="sRGB",
+    parser.add_argument("--colorprofile", choices=COLORPROFILES, default=EncodeOptions.colorprofile,
                         help="space of the planes: sRGB display values or linear RGB")
     parser.add_argument("--overwrite", action="store_true", help="replace OUT_DIR if it exists")
     parser.set_defaults(func=run)
@@ -82,7 +91,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 
 def parse_ycc_planes(text: str | None) -> tuple[int, int] | None:
-    """Parse ``NY,NC``; raise ValueError naming ``ycc_planes`` on anything else.
+    """Parse ``NY,NC``; raise :class:`OptionError` naming ``ycc_planes`` on anything else.
 
     Examples
     --------
@@ -93,37 +102,35 @@ def parse_ycc_planes(text: str | None) -> tuple[int, int] | None:
         return None
     match = re.fullmatch(r"\s*(\d+)\s*,\s*(\d+)\s*", text)
     if match is None:
-        raise ValueError(f"ycc_planes: expected NY,NC (two integers), got {text!r}")
+        raise OptionError("ycc_planes", f"ycc_planes: expected NY,NC (two integers), got {text!r}")
     return int(match.group(1)), int(match.group(2))
 
 
-def _flagged(message: str) -> str:
-    name = re.match(r"[a-z_]+", message)
-    if name and name.group(0) in FLAGS:
-        return FLAGS[name.group(0)] + message[name.end() :]
-    return message
+def options_from(args: argparse.Namespace) -> EncodeOptions:
+    """The :class:`EncodeOptions` the parsed ``args`` ask for (OptionError when one is wrong)."""
+    return EncodeOptions(
+        method=args.method,
+        planes=args.planes,
+        ycc_planes=parse_ycc_planes(args.ycc_planes),
+        quality=args.quality,
+        sigma=args.sigma,
+        regularisation=args.regularisation,
+        resolution=args.resolution,
+        holdout=args.holdout,
+        space=args.input_space,
+        colorprofile=args.colorprofile,
+        sample_budget=args.sample_budget,
+        workers=args.workers,
+    )
 
 
 def run(args) -> int:
     """Encode ``args.input`` into ``args.output``; return the exit code."""
     say = lambda kind, text: print(f"rtiflow encode: {kind}: {text}", file=sys.stderr)  # noqa: E731
-    options = {
-        "planes": args.planes,
-        "quality": args.quality,
-        "sigma": args.sigma,
-        "regularisation": args.regularisation,
-        "resolution": args.resolution,
-        "holdout": args.holdout,
-        "space": args.input_space,
-        "colorprofile": args.colorprofile,
-        "sample_budget": args.sample_budget,
-        "workers": args.workers,
-    }
     try:
-        options["ycc_planes"] = parse_ycc_planes(args.ycc_planes)
-        checked = check_options(method=args.method, **options)
-    except ValueError as exc:
-        say("error", _flagged(str(exc)))
+        options = options_from(args)
+    except OptionError as exc:
+        say("error", exc.renamed(FLAGS[exc.option]) if exc.option in FLAGS else str(exc))
         return 2
     out = args.output
     if out.exists() and not args.overwrite:
@@ -137,13 +144,11 @@ def run(args) -> int:
     matched = match_images(args.input, light_file.names, light_file.vectors, source=lp_path.name)
     if matched.note:
         say("note", matched.note)
-    for warning in checked["warnings"]:
+    for warning in options.warnings:
         say("warning", warning)
     with progress_bar(f"encoding {args.method}") as report:
-        written = encode_folder_to(
-            out, matched.paths, matched.lights, method=args.method, overwrite=args.overwrite,
-            progress=report, **options,
-        )
+        written = encode_folder_to(out, matched.paths, matched.lights, options, overwrite=args.overwrite,
+                                   progress=report)
     info = read_info(written)
     held = (info.extra.get("holdout") or {}).get("indices", [])
     extra = f", {len(held)} held out" if held else ""

@@ -21,20 +21,19 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from calib.lp import read_lp
 from encode.bundle import read_bundle
-from encode.colour import srgb_decode
-from encode.encoder import holdout_indices
-from encode.errors import EncodeError, InputError
-from encode.images import match_images, read_image
-from encode.quality import evaluate_bundle
+from encode.evaluation import choose_holdout, evaluate_folder, worst_error_map
+from encode.images import match_images
 from encode.render import RBF_KERNELS
-from encode.report import error_map, quality_table, write_quality_json, write_report
+from encode.report import quality_table, write_quality_json, write_report
 from flows.commands import HelpFormatter
+from flows.errors import OptionError
 from flows.inputs import find_lp
+from flows.outputs import check_output_folder
 from flows.progress import progress_bar
+from formats.lp import read_lp
+
+__all__ = ["register", "run"]
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -61,67 +60,32 @@ def register(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def recorded_holdout(extra: dict) -> list[int] | None:
-    """Return the held-out indices a bundle records under ``rtiflow`` → ``holdout``, if any.
-
-    Examples
-    --------
-    >>> recorded_holdout({"holdout": {"every": 3, "indices": [2, 5]}}), recorded_holdout({})
-    ([2, 5], None)
-    """
-    record = extra.get("holdout") if isinstance(extra, dict) else None
-    if isinstance(record, dict) and isinstance(record.get("indices"), list):
-        return [int(i) for i in record["indices"]]
-    if isinstance(record, list):
-        return [int(i) for i in record]
-    return None
-
-
 def run(args) -> int:
-    """Evaluate ``args.bundle`` against ``args.input_dir``."""
+    """Evaluate ``args.bundle`` against ``args.input_dir``; write the report into ``args.output``."""
     if args.holdout is not None and args.holdout < 2:
-        raise EncodeError(f"--holdout {args.holdout}: must be an integer >= 2")
+        raise OptionError("--holdout", f"must be an integer >= 2, got {args.holdout}")
     bundle = read_bundle(args.bundle)
     lp_path = args.lp if args.lp is not None else find_lp(args.input_dir)
     light_file = read_lp(lp_path)
     matched = match_images(args.input_dir, light_file.names, light_file.vectors, source=str(lp_path))
     if matched.note:
         print(f"note: {matched.note}", file=sys.stderr)
-    count = len(matched.paths)
-    held = recorded_holdout(bundle.info.extra)
-    if held is not None:
-        if args.holdout is not None and held != holdout_indices(count, args.holdout).tolist():
-            print(f"note: using the held-out lights the bundle records ({len(held)}), not --holdout {args.holdout}",
-                  file=sys.stderr)
-        fitted = bundle.info.extra.get("fit_lights")
-        if (held and max(held) >= count) or (isinstance(fitted, int) and fitted + len(held) != count):
-            raise InputError(
-                f"{args.bundle}: was fitted on {fitted} lights with {len(held)} held out, "
-                f"but {lp_path} lists {count} lights"
-            )
-    else:
-        held = holdout_indices(count, args.holdout).tolist()
-    linear = bundle.info.colorprofile == "RGB"
-    space = bundle.info.extra.get("input_space", "auto")  # as the encoder read them
-    space = space if space in ("srgb", "linear") else "auto"
-
-    def load(i: int) -> np.ndarray:
-        image = read_image(matched.paths[i], space=space)
-        return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
-
-    names = [p.name for p in matched.paths]
+    held = choose_holdout(bundle, len(matched.paths), every=args.holdout, bundle_name=str(args.bundle),
+                          lights_name=str(lp_path))
+    if held.note:
+        print(f"note: {held.note}", file=sys.stderr)
+    out = check_output_folder(args.output)  # made when the report is written
     with progress_bar("evaluating") as report:
-        result = evaluate_bundle(bundle, load, matched.lights, names=names, holdout=held,
+        result = evaluate_folder(bundle, matched.paths, matched.lights, holdout=held.indices,
                                  rbf_kernel=args.kernel, progress=report)
     result["bundle"]["path"] = str(args.bundle)
     result["input"] = {"folder": str(args.input_dir), "lights": str(lp_path)}
-    worst = result["worst"]
-    error = error_map(bundle, load(worst), matched.lights[worst], rbf_kernel=args.kernel)
-    out = args.output
+    error = worst_error_map(bundle, matched.paths, matched.lights, result, rbf_kernel=args.kernel)
     json_path = write_quality_json(out / "quality.json", result)
+    info = bundle.info
     png_path = write_report(out / "quality.png", result, worst_error=error,
-                            title=f"rtiflow quality: {args.bundle.name} ({bundle.info.type}/{bundle.info.colorspace}, "
-                                  f"{bundle.info.nplanes} planes, {bundle.info.width}x{bundle.info.height})")
+                            title=f"rtiflow quality: {args.bundle.name} ({info.type}/{info.colorspace}, "
+                                  f"{info.nplanes} planes, {info.width}x{info.height})")
     print(quality_table(result, limit=5))
     print(f"\nwrote {json_path} and {png_path}")
     return 0

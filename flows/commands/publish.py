@@ -16,8 +16,8 @@ import argparse
 from pathlib import Path
 
 from flows.commands import HelpFormatter
+from flows.errors import OptionError
 from flows.progress import progress_bar
-from publish.errors import PublishError
 from publish.metadata import read_metadata
 from publish.site import publish_bundle, validate_object_id
 
@@ -51,11 +51,11 @@ def run(args) -> int:
     try:
         validate_object_id(args.object_id)
     except ValueError as exc:
-        raise PublishError(f"--id: {exc}") from None
+        raise OptionError("--id", str(exc)) from None
     if args.keep < 1:
-        raise PublishError(f"--keep {args.keep}: must be at least 1")
+        raise OptionError("--keep", f"must be at least 1, got {args.keep}")
     if not 16 <= args.tile_size <= 4096:
-        raise PublishError(f"--tile-size {args.tile_size}: must be in 16..4096")
+        raise OptionError("--tile-size", f"must be in 16..4096, got {args.tile_size}")
     metadata = read_metadata(args.metadata) if args.metadata is not None else None
     with progress_bar(f"publishing {args.object_id}") as report:
         result = publish_bundle(

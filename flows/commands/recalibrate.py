@@ -25,6 +25,7 @@ from pathlib import Path
 
 from flows.commands import HelpFormatter
 from flows.commands.calibrate import parse_sphere
+from flows.errors import BatchError, FlowsError, OptionError
 from flows.launch import add_prefect_options, say, start_prefect
 
 
@@ -53,29 +54,21 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    """Recalibrate; return the exit code."""
+    """Recalibrate; return the exit code (1: some sessions failed to republish)."""
     folder = Path(args.session)
     if not (folder / "session.json").is_file():
-        say("recalibrate", f"error: {folder} is not a session folder (no session.json)")
-        return 2
+        raise FlowsError(f"{folder} is not a session folder (no session.json)")
     if args.profile and not args.captures:
-        say("recalibrate", "error: --profile needs --captures (the sessions to republish)")
-        return 2
+        raise OptionError("--profile", "needs --captures (the sessions to republish)")
     if args.captures and not Path(args.captures).is_dir():
-        say("recalibrate", f"error: captures folder {args.captures} does not exist")
-        return 2
-    try:
-        start_prefect(args)
-    except RuntimeError as exc:
-        say("recalibrate", f"error: {exc}")
-        return 2
-    from flows.batch import BatchError
+        raise OptionError("--captures", f"captures folder {args.captures} does not exist")
+    start_prefect(args)
     from flows.recalibrate import recalibrate
 
     try:
         result = recalibrate(str(folder), site=args.site, profile=args.profile, captures=args.captures,
                              spheres=args.spheres, dome_diameter_mm=args.dome_diameter_mm)
-    except (BatchError, ValueError) as exc:
+    except BatchError as exc:
         say("recalibrate", f"error: {exc}")
         return 1
     lights = result["lights"]

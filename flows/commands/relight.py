@@ -14,18 +14,18 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import secrets
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from encode.bundle import read_bundle
-from encode.colour import srgb_encode
-from encode.errors import EncodeError
 from encode.render import RBF_KERNELS, render, to_uint8
 from flows.commands import HelpFormatter
+from flows.errors import FlowsError, OptionError
+from flows.outputs import check_output_folder, output_folder
+from formats.colour import srgb_encode
+from formats.durable import write_bytes
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -47,32 +47,33 @@ def register(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def write_png(path: Path, rgb: np.ndarray) -> None:
-    """Write an RGB uint8 image as PNG through a temporary file and a rename."""
+def write_png(path: Path, rgb: np.ndarray) -> Path:
+    """Write an RGB uint8 image as PNG, atomically and durably (:mod:`formats.durable`); return it.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written (nothing is left behind then).
+    """
     ok, data = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
-    if not ok:  # pragma: no cover
-        raise EncodeError(f"{path}: PNG encoding failed")
-    temp = path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temp.write_bytes(data.tobytes())
-        os.replace(temp, path)
-    except OSError as exc:
-        temp.unlink(missing_ok=True)
-        raise EncodeError(f"{path}: cannot write: {exc}") from exc
+    if not ok:  # pragma: no cover - OpenCV always encodes an 8-bit RGB image
+        raise FlowsError(f"{path}: PNG encoding failed")
+    return write_bytes(path, data.tobytes())
 
 
 def run(args) -> int:
     """Render ``args.bundle`` at ``args.light`` into ``args.output``."""
     light = np.asarray(args.light, dtype=np.float64)
     if not all(math.isfinite(v) for v in light) or np.linalg.norm(light) < 1e-9:
-        raise EncodeError(f"--light {' '.join(map(str, args.light))}: needs a non-zero finite direction")
+        raise OptionError("--light", f"needs a non-zero finite direction, got {' '.join(map(str, args.light))}")
     if args.output.suffix.lower() != ".png":
-        raise EncodeError(f"{args.output}: the output must be a .png file")
+        raise OptionError("-o", f"the output must be a .png file, got {args.output}")
     bundle = read_bundle(args.bundle)
+    check_output_folder(args.output.parent)
     image = render(bundle, light, rbf_kernel=args.kernel)
     if bundle.info.colorprofile == "RGB":  # linear planes: encode for display
         image = srgb_encode(np.clip(image, 0, 255) / np.float32(255)) * np.float32(255)
+    output_folder(args.output.parent)
     write_png(args.output, to_uint8(image))
     info = bundle.info
     print(f"{args.output}: {info.type}/{info.colorspace} {info.width}x{info.height} at light "

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from flows.commands import HelpFormatter
-from publish.errors import PublishError
+from flows.errors import OptionError
 from publish.server import make_server
 
 
@@ -38,7 +38,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     """Serve ``args.site`` until interrupted."""
     if not 0 <= args.port <= 65535:
-        raise PublishError(f"--port {args.port}: must be in 0..65535")
+        raise OptionError("--port", f"must be in 0..65535, got {args.port}")
     server = make_server(args.site, port=args.port)
     url = f"http://127.0.0.1:{server.server_address[1]}/"
     print(f"serving {args.site} at {url} (Ctrl-C to stop)", flush=True)

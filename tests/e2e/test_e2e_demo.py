@@ -94,10 +94,10 @@ def test_demo_leaves_no_server_behind(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--size", "10x10"], "size must be between 16x16"),
-        (["--dask-workers", "0"], "--dask-workers must be an integer >= 1"),
-        (["--dask-address", "10.0.0.1"], "--dask-address must look like tcp://HOST:PORT"),
-        (["--holdout", "1"], "--holdout must be 0 or at least 2"),
+        (["--size", "10x10"], "--size: size must be between 16x16"),
+        (["--dask-workers", "0"], "--dask-workers: must be an integer >= 1, got 0"),
+        (["--dask-address", "10.0.0.1"], "--dask-address: must look like tcp://HOST:PORT"),
+        (["--holdout", "1"], "--holdout: must be 0 or at least 2"),
     ],
 )
 def test_bad_options_give_one_line_and_exit_2(tmp_path, args, message):

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.lp import read_lp
+from formats.lp import read_lp
 from calib.profile import profile_versions, read_profile
 from dome.scene import default_scene, hemisphere_directions, quantize, render
 from flows.cli import main
@@ -98,7 +98,7 @@ def test_a_broken_profile_stops_the_run_before_any_work(shots, tmp_path, capsys)
     broken = tmp_path / "dome.json"
     broken.write_text("{oops")
     assert main(["calibrate", str(folder), "-o", str(tmp_path / "x.lp"), "--profile-out", str(broken)]) == 2
-    assert "not JSON" in capsys.readouterr().err and broken.read_text() == "{oops"
+    assert "not valid JSON" in capsys.readouterr().err and broken.read_text() == "{oops"
     assert not (tmp_path / "x.lp").exists()
 
 

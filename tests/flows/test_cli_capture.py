@@ -89,8 +89,8 @@ def write_profile(path: Path, leds) -> Path:
 
 
 @pytest.mark.parametrize("profile, message", [
-    (None, "cannot read the dome profile"),
-    ("{broken", "not JSON"),
+    (None, "no such file"),
+    ("{broken", "not valid JSON"),
     ('{"leds": [1, 2]}', "not a dome profile"),
 ])
 def test_bad_profile_is_one_line_and_exit_2(tmp_path, capsys, profile, message):
@@ -130,11 +130,11 @@ def test_profile_with_more_leds_than_the_dome(simulated_dome, tmp_path, capsys):
 
 @pytest.mark.parametrize("args, message", [
     (["capture", "--simulate", "--faults", "meteor", "--out", "x"], "unknown kind meteor"),
-    (["capture", "--simulate", "--size", "big", "--out", "x"], "--size must be WIDTHxHEIGHT"),
+    (["capture", "--simulate", "--size", "big", "--out", "x"], "--size: must be WIDTHxHEIGHT"),
     (["capture", "--port", "loop://"], "a capture needs --profile, --hot-folder, --out"),
     (["capture", "--resume", "/nonexistent/session"], "not a capture session folder"),
     (["develop", "/nonexistent/session"], "not a capture session folder"),
-    (["develop", ".", "--wb", "1,x,1"], "--wb must be numbers"),
+    (["develop", ".", "--wb", "1,x,1"], "--wb: must be numbers"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

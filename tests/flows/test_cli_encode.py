@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from encode.bundle import read_bundle
+from encode.errors import OptionError
+from encode.options import EncodeOptions
 from encode.render import render
-from flows.cli import main
+from flows.cli import build_parser, main
 
 N, H, W = 12, 24, 32
 
@@ -164,7 +166,14 @@ BAD_INPUTS = {
     "extra-image": (
         lambda f: cv2.imwrite(str(f / "zz.png"), image(0)), [], r"lists 12 lights but .* holds 13 images \(not in lights.lp: zz.png\)",
     ),
-    "bad-planes": (lambda f: None, ["--planes", "10"], "--planes: rbf takes a multiple of 3 from 6 to 36, got 10"),
+    "bad-planes": (lambda f: None, ["--planes", "10"], "--planes: rbf takes a multiple of 3 from 6 to 36, got 10$"),
+    "ycc-planes-and-planes": (
+        lambda f: None, ["--ycc-planes", "6,6", "--planes", "9"], "--ycc-planes: 6,6 makes 18 planes, but planes is 9$",
+    ),
+    "bad-sigma": (lambda f: None, ["--sigma", "-1"], "--sigma must be a positive number, got -1.0$"),
+    "bad-regularisation": (lambda f: None, ["--regularisation", "0"], "--regularisation must be a positive number"),
+    "bad-resolution": (lambda f: None, ["--resolution", "2"], "--resolution must be an integer from 3 to 20, got 2$"),
+    "bad-workers": (lambda f: None, ["--workers", "0"], "--workers must be a positive integer, got 0$"),
     "bad-ycc-planes": (lambda f: None, ["--ycc-planes", "6"], "--ycc-planes: expected NY,NC"),
     "ycc-planes-order": (lambda f: None, ["--ycc-planes", "3,6"], "--ycc-planes: need 1 <= NC <= NY"),
     "bad-quality": (lambda f: None, ["--quality", "101"], "--quality must be an integer from 1 to 100"),
@@ -201,3 +210,48 @@ def test_lp_option_chooses_among_several(tmp_path, capsys):
     (folder / "other.lp").write_text((folder / "lights.lp").read_text())
     code, _, err = run(capsys, folder, "-o", tmp_path / "b", "--method", "hsh", "--planes", "12", "--lp", folder / "other.lp")
     assert code == 0 and err == []
+
+
+def test_defaults_are_the_encode_options_defaults():
+    from flows.commands.encode import options_from
+
+    args = build_parser().parse_args(["encode", "in", "-o", "out", "--method", "hsh"])
+    assert options_from(args) == EncodeOptions(method="hsh")
+    assert (args.quality, args.resolution, args.workers, args.input_space, args.colorprofile) == (
+        EncodeOptions.quality, EncodeOptions.resolution, EncodeOptions.workers, EncodeOptions.space,
+        EncodeOptions.colorprofile,
+    )
+    assert EncodeOptions(sample_budget=args.sample_budget).sample_budget == EncodeOptions.sample_budget
+
+
+def test_pipeline_settings_take_their_encoding_defaults_and_checks_from_encode_options():
+    import argparse
+
+    from pydantic import ValidationError
+
+    from flows.launch import add_settings_options, settings_from
+    from flows.settings import PipelineSettings
+
+    settings = PipelineSettings()
+    assert settings.quality == EncodeOptions.quality == 95
+    assert (settings.method, settings.planes, settings.holdout, settings.encode_workers) == (
+        EncodeOptions.method, EncodeOptions.planes, EncodeOptions.holdout, EncodeOptions.workers,
+    )
+    assert settings.encode_options() == EncodeOptions()
+    assert PipelineSettings(method="ycc", holdout=6, quality=80).encode_options() == EncodeOptions(
+        method="ycc", planes=18, ycc_planes=(6, 6), holdout=6, quality=80,
+    )
+    parser = argparse.ArgumentParser()
+    add_settings_options(parser)
+    args = parser.parse_args([])
+    assert (args.method, args.quality) == (EncodeOptions.method, EncodeOptions.quality)
+    assert settings_from(args).encode_options() == EncodeOptions()
+    with pytest.raises(ValidationError) as caught:
+        PipelineSettings(method="ptm", planes=27)
+    error = caught.value.errors()[0]["ctx"]["error"]
+    assert isinstance(error, OptionError) and error.option == "planes"
+    from flows.errors import OptionError as FlagError
+
+    with pytest.raises(FlagError, match=r"^--planes: ptm takes 9 or 18, got 27$") as flagged:
+        settings_from(parser.parse_args(["--method", "ptm", "--planes", "27"]))
+    assert (flagged.value.option, flagged.value.problem) == ("--planes", "ptm takes 9 or 18, got 27")

@@ -55,7 +55,7 @@ def test_publish_makes_the_object_folder(bundle_dir, tmp_path, capsys):
         ("plane", "plane_1.jpg: missing plane image"),
         ("id", "--id: object_id must start with a letter or digit"),
         ("meta", "meta.json: not valid JSON"),
-        ("keep", "--keep 0: must be at least 1"),
+        ("keep", "--keep: must be at least 1, got 0"),
     ],
 )
 def test_publish_errors_are_one_line(change, message, bundle_dir, tmp_path, capsys):

@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.lp import write_lp
+from formats.lp import write_lp
 from encode.bundle import read_bundle, write_bundle
-from encode.colour import srgb_encode
+from formats.colour import srgb_encode
 from encode.render import render, to_uint8
 from flows.cli import main
 import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
@@ -52,8 +52,8 @@ def test_relight_encodes_linear_bundles_for_display(tmp_path):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--light", "0", "0", "0", "-o", "r.png"], "--light 0.0 0.0 0.0: needs a non-zero"),
-        (["--light", "0", "0", "1", "-o", "r.jpg"], "must be a .png file"),
+        (["--light", "0", "0", "0", "-o", "r.png"], "--light: needs a non-zero finite direction, got 0.0 0.0 0.0"),
+        (["--light", "0", "0", "1", "-o", "r.jpg"], "-o: the output must be a .png file"),
     ],
 )
 def test_relight_bad_arguments_give_one_line_and_exit_2(bundle_dir, tmp_path, capsys, argv, message):
@@ -131,7 +131,7 @@ def test_evaluate_bad_inputs_give_one_line_and_exit_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "a.png: has shape (4, 4, 3)" in err
     assert not (tmp_path / "r").exists()
     assert main(["evaluate", str(folder), str(small), "--holdout", "1"]) == 2
-    assert "--holdout 1: must be an integer >= 2" in capsys.readouterr().err
+    assert "rtiflow evaluate: error: --holdout: must be an integer >= 2, got 1" in capsys.readouterr().err
 
 
 def test_evaluate_refuses_a_light_file_that_does_not_fit_the_bundle(tmp_path, capsys):
@@ -142,3 +142,43 @@ def test_evaluate_refuses_a_light_file_that_does_not_fit_the_bundle(tmp_path, ca
     assert main(["evaluate", str(folder), str(tmp_path / "in"), "-o", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert "was fitted on 8 lights with 2 held out" in err and "lists 7 lights" in err
+
+
+def _tree(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+def test_relight_into_a_file_in_place_of_a_folder_is_one_line_and_exit_2(bundle_dir, tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    before = _tree(tmp_path)
+    assert main(["relight", str(bundle_dir), "--light", "0", "0", "1", "-o", str(afile / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rtiflow relight: error: ")
+    assert f"{afile}: is a file, not a folder" in err and "Traceback" not in err
+    assert _tree(tmp_path) == before and afile.read_text() == "not a folder"  # nothing written
+
+
+def test_evaluate_into_a_file_in_place_of_a_folder_is_one_line_and_exit_2(tmp_path, capsys):
+    case = builders.build("ptm", "rgb", 9)
+    folder = write_bundle(tmp_path / "bundle", case.bundle)
+    make_inputs(tmp_path / "in", read_bundle(folder), builders.dome(9))
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    before = _tree(tmp_path)
+    assert main(["evaluate", str(folder), str(tmp_path / "in"), "-o", str(afile / "q")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rtiflow evaluate: error: ")
+    assert f"{afile}: is a file, so the folder {afile / 'q'} cannot be made" in err
+    assert _tree(tmp_path) == before and afile.read_text() == "not a folder"  # nothing written
+
+
+def test_an_unwritable_output_file_is_one_line_naming_it(bundle_dir, tmp_path, capsys):
+    out = tmp_path / "taken.png"
+    out.mkdir()  # a folder where the PNG should go: the rename into place fails
+    before = _tree(tmp_path)
+    assert main(["relight", str(bundle_dir), "--light", "0", "0", "1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rtiflow relight: error: ")
+    assert f"{out}: Is a directory" in err
+    assert _tree(tmp_path) == before  # no temporary file left behind

@@ -31,7 +31,8 @@ def test_capture_session_publishes_and_records(tmp_path):
     assert page.exists() and summary["published"]["page"] == str(page)
     assert summary["calibration_error"]["lights"] >= 10
     assert summary["quality"]["in_sample"]["psnr_mean"] > 20
-    assert set(summary["timings"]) >= {"capture", "develop", "lights", "encode", "evaluate", "publish"}
+    assert list(summary["timings"]) == ["capture", "develop", "lights", "encode", "evaluate", "publish"]
+    assert set(summary["library_s"]) == {"capture", "develop", "lights", "encode", "evaluate", "publish"}
     # the bundle on the site is the one encoded in the session
     info = json.loads((site / "obj-1" / "info.json").read_text())
     assert info["type"] == "ptm"

@@ -7,8 +7,8 @@ import threading
 import pytest
 from prefect.client.orchestration import get_client
 
-from dome.errors import CaptureError
 from flows.capture_flow import capture_session
+from flows.errors import OperatorStoppedError
 from flows.operator import OperatorDesk
 from flows.safety import DomeBusyError
 from flows.settings import CaptureSpec, PipelineSettings
@@ -46,7 +46,7 @@ def test_operator_can_stop_the_session_before_any_light(tmp_path):
         return {"object_placed": False, "spheres_checked": True, "note": "object not ready"}
 
     with OperatorDesk("capture-op-2", answer, poll_s=0.3):
-        with pytest.raises(CaptureError, match="operator stopped it before the capture.*object not ready"):
+        with pytest.raises(OperatorStoppedError, match="operator stopped it before the capture.*object not ready"):
             capture_session(str(tmp_path / "c"), str(tmp_path / "s"), SPEC, SETTINGS,
                             session_id="op-2", interactive=True)
     assert not (tmp_path / "c" / "op-2").exists()  # nothing was shot

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from calib.lp import read_lp
+from formats.lp import read_lp
 from calib.profile import DomeProfile, add_profile_version, profile_versions
 from dome.camera import simulated_leds
 from dome.capture import simulate_capture
