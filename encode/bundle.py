@@ -141,13 +141,17 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
         raise BundleError(f"{target}: already exists (pass overwrite=True to replace it)")
     if target.exists() and not target.is_dir():
         raise BundleError(f"{target}: exists and is not a folder")
+    parent = next((p for p in target.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise BundleError(f"{target}: cannot write the bundle ({parent} is a file, not a folder)")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         with staged_folder(target, overwrite=overwrite) as temp:
             _write_planes(temp, bundle)
             (temp / "info.json").write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise BundleError(f"{target}: cannot write the bundle: {exc}") from exc
+        where = f"{exc.filename}: " if exc.filename and str(exc.filename) != str(target) else ""
+        raise BundleError(f"{target}: cannot write the bundle ({where}{exc.strerror or exc})") from None
     return target
 
 

@@ -165,10 +165,11 @@ class PipelineSettings(BaseModel):
     profile_version: int | None = None
     method: Literal[METHODS] = EncodeOptions.method
     planes: int | None = EncodeOptions.planes
-    quality: int = Field(EncodeOptions.quality, ge=1, le=100)
-    holdout: int | None = Field(EncodeOptions.holdout, ge=2)
+    # the encoding fields are checked by EncodeOptions (the model check below): one rule each
+    quality: int = EncodeOptions.quality
+    holdout: int | None = EncodeOptions.holdout
     develop_workers: int = Field(2, ge=1)
-    encode_workers: int = Field(EncodeOptions.workers, ge=1)
+    encode_workers: int = EncodeOptions.workers
     title: str | None = None
     keep_versions: int = Field(5, ge=1)
 

@@ -297,3 +297,14 @@ def test_detailed_planes_are_written(tmp_path):
     back = read_bundle(out)
     assert back.planes.shape == planes.shape
     assert np.abs(back.planes.astype(int) - planes).mean() < 3.0
+
+
+def test_write_under_a_file_names_the_file_and_writes_nothing(tmp_path):
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a folder")
+    bundle = Bundle(BundleInfo(type="ptm", colorspace="rgb", width=1, height=1, nplanes=9,
+                               scale=np.ones(9), bias=np.zeros(9), lights=np.zeros((0, 3))),
+                    np.zeros((1, 1, 9), np.uint8))
+    with pytest.raises(BundleError, match=r"afile is a file, not a folder"):
+        write_bundle(blocker / "coin", bundle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"] and blocker.read_text() == "not a folder"

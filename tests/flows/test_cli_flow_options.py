@@ -46,9 +46,9 @@ def folders(tmp_path, monkeypatch):
 
 
 BATCH_CASES = {
-    "quality": (["--quality", "0"], "--quality: ", "greater than or equal to 1"),
-    "quality-high": (["--quality", "101"], "--quality: ", "less than or equal to 100"),
-    "holdout": (["--holdout", "1"], "--holdout: ", "greater than or equal to 2"),
+    "quality": (["--quality", "0"], "--quality: ", "must be an integer from 1 to 100, got 0"),
+    "quality-high": (["--quality", "101"], "--quality: ", "must be an integer from 1 to 100, got 101"),
+    "holdout": (["--holdout", "1"], "--holdout: ", "must be an integer >= 2, got 1"),
     "planes": (["--method", "ptm", "--planes", "27"], "--planes: ", "ptm takes 9 or 18, got 27"),
     "ycc-planes": (["--method", "ycc", "--planes", "7"], "--planes: ", "but planes is 7"),
     "lights-profile": (["--lights", "profile"], "--profile: ", "--lights profile needs"),
