@@ -6,7 +6,8 @@ from pathlib import Path
 collect_ignore = ["flows/__main__.py", "benchmarks"]
 
 # Test helpers shared across test folders (tests run in importlib mode, with no package imports).
-sys.path.insert(0, str(Path(__file__).resolve().parent / "tests" / "encode"))
+for _helpers in ("encode", "hostile"):
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "tests" / _helpers))
 
 
 def pytest_addoption(parser):

@@ -6,6 +6,13 @@ reduced copies (:func:`sphere_guesses`, :func:`detect_spheres`: the first read);
 :func:`read_crops`, the second read, which keeps each frame's crop around each sphere
 (:class:`SphereCrop`) and its white patch's mean (:func:`patch_mean`). The frames are any
 sequence; no file is opened here (:class:`calib.io.ImageStack` reads files).
+
+Every frame must have the first one's size, and none may be above the pixel limit
+(:func:`formats.images.check_pixels`). When the frames are image files (an
+:class:`~calib.io.ImageStack`), their headers are all checked before the first is decoded
+(:meth:`~calib.io.ImageStack.check_headers`): one size, and one kind — grey or colour, one bit
+depth — as the encoder requires of its input (a stack is one capture; a frame of another kind
+is a wrong file). Arrays given in memory may mix grey and colour: each is reduced to grey.
 """
 from __future__ import annotations
 
@@ -20,6 +27,7 @@ from calib.errors import CalibrationError, SphereNotFoundError
 from calib.geometry import CurveFit
 from calib.silhouette import Sphere
 from calib.sphere import find_spheres
+from formats.images import check_pixels
 
 
 def as_grey(image) -> np.ndarray:
@@ -141,6 +149,7 @@ def check_frame(raw: np.ndarray, name: str, shape: tuple[int, int] | None = None
     """
     if raw.ndim not in (2, 3):
         raise CalibrationError(f"frame {name!r} is not an image (array of shape {raw.shape})")
+    check_pixels(raw.shape[1], raw.shape[0], f"frame {name!r}", error=CalibrationError, what="has")
     if shape is not None and raw.shape[:2] != shape:
         raise CalibrationError(
             f"frame {name!r} is {raw.shape[1]}x{raw.shape[0]} but the first frame is "
@@ -155,7 +164,9 @@ class FrameReader:
 
     ``frames`` (arrays, or a lazy loader) have ``names`` (for the messages); :meth:`report`
     calls ``progress(done, total)``, ``total`` being every read the calibration makes; ``shape``
-    is ``(H, W)`` of the first frame read (None before), which every later one must have.
+    is ``(H, W)`` of the first frame read (None before), which every later one must have. A
+    loader with a ``check_headers()`` method (:class:`calib.io.ImageStack`) has it called
+    before the first read.
 
     Examples
     --------
@@ -173,6 +184,7 @@ class FrameReader:
     progress: Callable[[int, int], None] | None = None
     shape: tuple[int, int] | None = None
     done: int = 0
+    headers_checked: bool = False
 
     @property
     def count(self) -> int:
@@ -180,7 +192,19 @@ class FrameReader:
         return len(self.names)
 
     def read(self, i: int) -> np.ndarray:
-        """Return frame ``i`` as an array, checked by :func:`check_frame` (the first sets ``shape``)."""
+        """Return frame ``i`` as an array, checked by :func:`check_frame` (the first sets ``shape``).
+
+        Raises
+        ------
+        CalibrationError
+            The frame is not an image, above the pixel limit, or not of the first frame's size;
+            an image file of another kind (:meth:`calib.io.ImageStack.check_headers`).
+        """
+        if not self.headers_checked:
+            self.headers_checked = True
+            check = getattr(self.frames, "check_headers", None)
+            if callable(check):
+                check()
         raw = np.asarray(self.frames[i])
         self.shape = check_frame(raw, self.names[i], self.shape)
         return raw

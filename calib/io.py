@@ -1,7 +1,9 @@
 """File input for calibration: image folders, lazy image stacks, lens metadata, LED indices.
 
 Images are 8/16-bit PNG, JPEG, TIFF (also float), TGA, or anything else OpenCV or Pillow
-decodes; a folder is listed in plain sorted name order, as relight matches ``.lp`` lines.
+decodes; a folder is listed in plain sorted name order, as relight matches ``.lp`` lines. Every
+image is held to the pixel limit (:func:`formats.images.check_pixels`) from its header, before
+it is decoded; :meth:`ImageStack.check_headers` checks a whole stack's headers at once.
 
 Examples
 --------
@@ -26,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.errors import CalibrationError, ImageReadError
+from formats.images import check_pixels, read_header
 from formats.images import read_image as read_image_file
 
 #: File extensions read as images (lower case).
@@ -75,7 +78,8 @@ def read_image(path) -> np.ndarray:
     Raises
     ------
     ImageReadError
-        When the file cannot be read or decoded.
+        When the file cannot be read or decoded, or its header claims more pixels than
+        :func:`formats.images.max_pixels` (checked before decoding).
     """
     return read_image_file(path, channels="stored", error=ImageReadError)
 
@@ -93,6 +97,37 @@ class ImageStack(Sequence):
 
     def __len__(self) -> int:
         return len(self.paths)
+
+    def check_headers(self) -> None:
+        """Check every image's header before any is decoded (:func:`formats.images.read_header`).
+
+        Each must be under the pixel limit and have the first one's size, bit depth and kind
+        (grey or colour); a file no header parser knows is left to its decoder.
+
+        Raises
+        ------
+        ImageReadError
+            Naming the first file that breaks one of these.
+        """
+        first = first_path = None
+        for path in self.paths:
+            header = read_header(path, error=ImageReadError)
+            if header is None:
+                continue
+            check_pixels(header.width, header.height, path, error=ImageReadError)
+            if first is None:
+                first, first_path = header, path
+                continue
+            if (header.width, header.height) != (first.width, first.height):
+                raise ImageReadError(
+                    f"{path}: image is {header.width}x{header.height} but {first_path.name} is "
+                    f"{first.width}x{first.height}: all frames must have one size"
+                )
+            if header.kind != first.kind:
+                raise ImageReadError(
+                    f"{path}: {header.kind} image but {first_path.name} is {first.kind}: all frames must "
+                    "be of one kind"
+                )
 
     def __getitem__(self, index):
         if isinstance(index, slice):

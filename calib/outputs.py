@@ -3,7 +3,8 @@
 :func:`write_calibration` writes them together, atomically (:func:`formats.durable.write_files`:
 either every file is replaced or none is): the ``.lp`` lists the frames that have a direction,
 in the calibration's order; ``calib.json`` (:func:`calib.report.calibration_document`) and
-``calib-contact.png`` (:func:`calib.report.contact_sheet_png`) go beside it; a relight
+``calib-contact.png`` (:func:`calib.report.contact_sheet_png`) go beside it or into a report
+folder of their own; a relight
 ``.dome`` (:func:`dome_file`) goes where it is asked to.
 
 Examples
@@ -43,9 +44,9 @@ from formats.lp import format_lp
 
 __all__ = ["CalibrationFiles", "DOCUMENT", "CONTACT_SHEET", "dome_file", "lp_names", "write_calibration"]
 
-#: Name of the calibration document written beside the ``.lp``.
+#: Name of the calibration document.
 DOCUMENT = "calib.json"
-#: Name of the contact sheet written beside the ``.lp``.
+#: Name of the contact sheet.
 CONTACT_SHEET = "calib-contact.png"
 
 
@@ -123,14 +124,14 @@ def dome_file(cal: Calibration, *, dome_diameter_mm: float | None = None, image_
 
 def write_calibration(lp_path: os.PathLike | str, cal: Calibration, names: Sequence[str], *,
                       source: str | None = None, camera_source: str | None = None,
-                      dome: tuple[os.PathLike | str, DomeFile] | None = None) -> CalibrationFiles:
+                      dome: tuple[os.PathLike | str, DomeFile] | None = None,
+                      report_dir: os.PathLike | str | None = None) -> CalibrationFiles:
     """Write the ``.lp``, ``calib.json`` and ``calib-contact.png`` of a calibration, atomically.
 
     Parameters
     ----------
     lp_path : path-like
-        The ``.lp`` to write; ``calib.json`` and ``calib-contact.png`` go into its folder. Missing
-        folders are created.
+        The ``.lp`` to write. Missing folders are created.
     cal : Calibration
     names : sequence of str
         The name of every frame of ``cal`` as the ``.lp`` lists it (see :func:`lp_names`);
@@ -141,6 +142,9 @@ def write_calibration(lp_path: os.PathLike | str, cal: Calibration, names: Seque
         Where the camera model came from (``"EXIF of a.png"``), recorded in ``calib.json``.
     dome : (path, DomeFile), optional
         Also write this ``.dome`` file (:func:`dome_file`), together with the others.
+    report_dir : path-like, optional
+        Where ``calib.json`` and ``calib-contact.png`` go (default: the ``.lp``'s folder). Keep
+        them out of an image folder: the contact sheet is an image without a light.
 
     Returns
     -------
@@ -156,15 +160,17 @@ def write_calibration(lp_path: os.PathLike | str, cal: Calibration, names: Seque
     if len(names) != len(cal.names):
         raise ValueError(f"names must have one name per frame ({len(cal.names)}), got {len(names)}")
     lp_path = Path(lp_path)
+    reports = lp_path.parent if report_dir is None else Path(report_dir)
     keep = np.asarray(cal.valid, bool)
     lp_text = format_lp([n for n, k in zip(names, keep) if k], cal.directions[keep])
-    document = calibration_document(cal, source=source, lp_name=lp_path.name)
+    lp_name = Path(os.path.relpath(lp_path.resolve(), reports.resolve())).as_posix()
+    document = calibration_document(cal, source=source, lp_name=lp_name)
     if camera_source is not None:
         document["camera"]["source"] = camera_source
     outputs = [
         (lp_path, lp_text.encode("utf-8")),
-        (lp_path.parent / DOCUMENT, (json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8")),
-        (lp_path.parent / CONTACT_SHEET, contact_sheet_png(cal)),
+        (reports / DOCUMENT, (json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8")),
+        (reports / CONTACT_SHEET, contact_sheet_png(cal)),
     ]
     if dome is not None:
         dome_path, contents = dome

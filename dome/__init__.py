@@ -11,7 +11,8 @@ The pieces, from the wire up:
 * :mod:`dome.session`, :mod:`dome.sequencer`, :mod:`dome.capture` — sessions, journal, resume;
   the sequencer's camera side in :mod:`dome.intake`, its link side in :mod:`dome.recovery`.
 * :mod:`dome.develop` — linear, stack-consistent RAW development (:mod:`dome.recipe`: one frame;
-  :mod:`dome.flatfield`: flat-field gains).
+  :mod:`dome.flatfield`: flat-field gains; :mod:`dome.developed`: the ``developed/`` folder,
+  swapped in whole with the files of other steps kept).
 
 The names below are imported on first use, so ``import dome.errors`` stays light.
 

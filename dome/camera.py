@@ -31,7 +31,6 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import queue
 import random
@@ -45,15 +44,56 @@ import numpy as np
 
 from dome import scene as _scene
 from dome.dng import encode_dng, mosaic_rggb
+from formats.durable import write_json
 
-__all__ = ["CAMERA_FAULTS", "DEFAULT_CAMERA_RATES", "SimulatedCamera", "simulated_leds",
-           "simulated_scene"]
+__all__ = ["CAMERA_FAULTS", "DEFAULT_CAMERA_RATES", "MAX_SIMULATED_PIXELS", "MAX_SIMULATED_SIDE",
+           "SimulatedCamera", "check_simulated_size", "simulated_leds", "simulated_scene"]
 
 log = logging.getLogger(__name__)
 
 CAMERA_FAULTS = ("missed-shot", "duplicate", "late-file", "truncated")
 DEFAULT_CAMERA_RATES = {"missed-shot": 0.08, "duplicate": 0.08, "late-file": 0.06,
                         "truncated": 0.06}
+#: The largest simulated frame, in pixels (2048 x 2048). The camera renders its scene in floating
+#: point, some 350 bytes of memory a pixel: a 4-megapixel frame needs about 1.5 GB, a bigger one
+#: is a memory bomb rather than a test.
+MAX_SIMULATED_PIXELS = 2048 * 2048
+#: The longest side of a simulated frame.
+MAX_SIMULATED_SIDE = 8192
+
+
+def check_simulated_size(size) -> tuple[int, int]:
+    """Return ``(width, height)`` if the simulated camera can shoot frames that size.
+
+    Both even, at least 32 (LibRaw reads nothing smaller than 22 pixels), at most
+    :data:`MAX_SIMULATED_SIDE` a side and :data:`MAX_SIMULATED_PIXELS` in all.
+
+    Raises
+    ------
+    ValueError
+        Saying which rule the size breaks.
+
+    Examples
+    --------
+    >>> check_simulated_size((160, 120))
+    (160, 120)
+    >>> check_simulated_size((100000, 100000))
+    Traceback (most recent call last):
+    ...
+    ValueError: size must be at most 8192 a side and 4194304 pixels (2048x2048) in all, got 100000x100000
+    """
+    try:
+        width, height = size
+    except (TypeError, ValueError):
+        raise ValueError(f"size must be (width, height), got {size!r}") from None
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (width, height)):
+        raise ValueError(f"size must be two integers, got {size!r}")
+    if width < 32 or height < 32 or width % 2 or height % 2:
+        raise ValueError(f"size must be even and at least 32x32, got {width}x{height}")
+    if max(width, height) > MAX_SIMULATED_SIDE or width * height > MAX_SIMULATED_PIXELS:
+        raise ValueError(f"size must be at most {MAX_SIMULATED_SIDE} a side and "
+                         f"{MAX_SIMULATED_PIXELS} pixels (2048x2048) in all, got {width}x{height}")
+    return width, height
 
 
 def simulated_leds(count: int, *, radius_mm: float = 250.0,
@@ -141,13 +181,16 @@ class SimulatedCamera:
         unknown = sorted(set(faults) - set(CAMERA_FAULTS))
         if unknown:
             raise ValueError(f"faults must be among {CAMERA_FAULTS}, got {unknown}")
-        width, height = (int(v) for v in size)
-        if width < 32 or height < 32 or width % 2 or height % 2:  # LibRaw reads nothing < 22 px
-            raise ValueError(f"size must be even and at least 32x32, got {size}")
+        width, height = check_simulated_size(tuple(int(v) for v in size))
         if not leds:
             raise ValueError("leds must give at least one LED position")
         if not 0 < exposure <= 4:
             raise ValueError(f"exposure must be in (0, 4], got {exposure}")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if not (0 <= delay_s[0] <= delay_s[1] <= 600 and 0 <= late_s <= 600):
+            raise ValueError(f"delay_s must be 0 <= low <= high <= 600 and late_s in [0, 600], "
+                             f"got {delay_s}, {late_s}")
         self.hot_folder = Path(hot_folder)
         self.hot_folder.mkdir(parents=True, exist_ok=True)
         self.leds = {int(k): np.asarray(v, float) for k, v in leds.items()}
@@ -169,7 +212,8 @@ class SimulatedCamera:
         self._queue: queue.Queue = queue.Queue()
         self._thread: threading.Thread | None = None
         self._stopping = threading.Event()
-        self._busy = threading.Event()
+        self._idle = threading.Condition()
+        self._pending = 0  # shots triggered and not yet written (or dropped)
         self._ambient_image: np.ndarray | None = None
         self.shots = 0
         self.files: list[Path] = []
@@ -191,6 +235,9 @@ class SimulatedCamera:
         if self._thread is not None:
             self._thread.join(timeout=10)
             self._thread = None
+        with self._idle:  # the shots still queued are dropped
+            self._pending = 0
+            self._idle.notify_all()
 
     def __enter__(self) -> SimulatedCamera:
         return self.start()
@@ -199,16 +246,20 @@ class SimulatedCamera:
         self.stop()
 
     def wait_idle(self, *, timeout: float = 10.0) -> list[Path]:
-        """Wait until every triggered shot is written (or dropped); return all files so far."""
-        deadline = time.monotonic() + timeout
-        while (not self._queue.empty() or self._busy.is_set()) and time.monotonic() < deadline:
-            time.sleep(0.01)
+        """Wait until every triggered shot is written (or dropped); return all files so far.
+
+        ``timeout`` is an upper bound: it returns as soon as the last shot is done.
+        """
+        with self._idle:
+            self._idle.wait_for(lambda: self._pending == 0, timeout=timeout)
         return list(self.files)
 
     # -- the shutter cable -----------------------------------------------------------------------
     def trigger(self, emitting: Mapping[int, int], pulse_ms: int = 100) -> None:
         """Take a picture of the scene lit by ``emitting`` ``{led: level}`` (returns at once)."""
         self.shots += 1
+        with self._idle:
+            self._pending += 1
         self._queue.put((time.monotonic() + pulse_ms / 1000, dict(emitting), self.shots))
 
     # -- the picture -----------------------------------------------------------------------------
@@ -266,11 +317,8 @@ class SimulatedCamera:
 
     def write_ground_truth(self, folder, **extra) -> Path:
         """Write :meth:`ground_truth` (plus ``extra`` keys) to ``folder/simulator.json``."""
-        path = Path(folder) / "simulator.json"
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps({**self.ground_truth(), **extra}, indent=1) + "\n")
-        tmp.replace(path)
-        return path
+        return write_json(Path(folder) / "simulator.json", {**self.ground_truth(), **extra},
+                          indent=1)
 
     # -- the worker ------------------------------------------------------------------------------
     def _last_number(self) -> int:
@@ -289,13 +337,14 @@ class SimulatedCamera:
             item = self._queue.get()
             if item is None or self._stopping.is_set():
                 return
-            self._busy.set()
             try:
                 self._shoot(*item)
             except Exception:  # a camera thread must never die silently mid-session
                 log.exception("simulated camera failed on a shot")
             finally:
-                self._busy.clear()
+                with self._idle:
+                    self._pending -= 1
+                    self._idle.notify_all()
 
     def _sleep_until(self, when: float) -> bool:
         while (left := when - time.monotonic()) > 0:

@@ -20,23 +20,63 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from dome.camera import CAMERA_FAULTS, SimulatedCamera, simulated_leds, simulated_scene
+from dome.camera import (CAMERA_FAULTS, SimulatedCamera, check_simulated_size, simulated_leds,
+                         simulated_scene)
 from dome.driver import Dome
 from dome.errors import SessionError
 from dome.hotfolder import HotFolder
 from dome.sequencer import CaptureResult, CaptureSequencer, CaptureSettings
-from dome.session import load_session, new_session, update_session
+from dome.session import (MAX_LEDS, SESSION_FILE, load_session, new_session, session_progress,
+                          update_session)
 from dome.simulator import DOME_FAULTS, Simulator
 
-__all__ = ["ALL_FAULTS", "SimulationConfig", "capture", "resume_session", "simulate_capture",
-           "start_session"]
+__all__ = ["ALL_FAULTS", "MAX_SEED", "SimulationConfig", "capture", "check_simulation",
+           "resume_session", "simulate_capture", "start_session"]
 
 Progress = Callable[[int, int], None]
 #: Every fault kind ``--faults`` accepts.
 ALL_FAULTS = DOME_FAULTS + CAMERA_FAULTS
+#: The highest seed of a simulated session (the camera seeds numpy's generator with it).
+MAX_SEED = 2**31 - 1
+#: The longest simulated timing, in seconds.
+MAX_SIMULATED_S = 60.0
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_simulation(*, leds, size, faults, seed, rates=None) -> tuple[int, int]:
+    """Check the options of a simulated session; return the size. ValueError names the parameter.
+
+    Examples
+    --------
+    >>> check_simulation(leds=16, size=(160, 120), faults=["garbage"], seed=0)
+    (160, 120)
+    >>> check_simulation(leds=0, size=(160, 120), faults=[], seed=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: leds must be an integer in 1..9999, got 0
+    """
+    if not isinstance(leds, int) or isinstance(leds, bool) or not 1 <= leds <= MAX_LEDS:
+        raise ValueError(f"leds must be an integer in 1..{MAX_LEDS}, got {leds!r}")
+    size = check_simulated_size(size)
+    if isinstance(faults, str) or not all(isinstance(f, str) for f in faults):
+        raise ValueError(f"faults must be a list of fault kinds, got {faults!r}")
+    unknown = sorted(set(faults) - set(ALL_FAULTS))
+    if unknown:
+        raise ValueError(f"faults must be among {', '.join(ALL_FAULTS)}; got {unknown}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed must be an integer in 0..{MAX_SEED}, got {seed!r}")
+    for kind, rate in (rates or {}).items():
+        if kind not in ALL_FAULTS or not _is_number(rate) or not 0 <= rate <= 1:
+            raise ValueError(f"rates must map fault kinds to probabilities in [0, 1], got "
+                             f"{kind!r}: {rate!r}")
+    return size
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +104,37 @@ class SimulationConfig:
     unplug_s: float = 0.5
     reply_timeout_s: float = 0.25
     settle_s: float = 0.06
+
+    def __post_init__(self):
+        delay = self.camera_delay_s
+        if not (isinstance(delay, tuple) and len(delay) == 2 and all(map(_is_number, delay))
+                and 0 <= delay[0] <= delay[1] <= MAX_SIMULATED_S):
+            raise ValueError(f"camera_delay_s must be (low, high) with 0 <= low <= high <= "
+                             f"{MAX_SIMULATED_S:g}, got {delay!r}")
+        for field in dataclasses.fields(self)[1:]:
+            value = getattr(self, field.name)
+            if not _is_number(value) or not 0 <= value <= MAX_SIMULATED_S:
+                raise ValueError(f"{field.name} must be a number in [0, {MAX_SIMULATED_S:g}], "
+                                 f"got {value!r}")
+        if self.reply_timeout_s <= 0:
+            raise ValueError(f"reply_timeout_s must be > 0, got {self.reply_timeout_s}")
+
+    @classmethod
+    def from_json(cls, data) -> SimulationConfig:
+        """Return the config recorded in a session (:func:`dataclasses.asdict` of one).
+
+        Raises
+        ------
+        ValueError
+            An unknown key, or a value of the wrong type or out of range, naming it.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"must be an object, got {type(data).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown key {unknown[0]!r}")
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()})
 
     def capture_settings(self, render_s: float = 0.0, **overrides) -> CaptureSettings:
         """Return sequencer settings matched to these timings.
@@ -98,8 +169,11 @@ def start_session(captures_dir, *, leds: Sequence[int], port: str, hot_folder, d
 
 def capture(session_dir, *, port: str | None = None, hot_folder=None,
             progress: Progress | None = None, retry_dead: bool = False,
-            settle_s: float = 0.3, codec=None) -> CaptureResult:
+            settle_s: float = 0.3, codec=None,
+            on_session: Callable[[Path], None] | None = None) -> CaptureResult:
     """Open the dome on ``port`` (default: the session's) and shoot the session's missing frames.
+
+    ``on_session`` is called with the folder once it has been checked, before the port opens.
 
     Raises
     ------
@@ -110,15 +184,20 @@ def capture(session_dir, *, port: str | None = None, hot_folder=None,
     """
     folder = Path(session_dir)
     data = load_session(folder)
-    recorded = data.get("settings", {})
+    recorded = data["settings"]
     if recorded.get("simulate"):
         raise SessionError(f"{folder} is a simulated session: use resume_session / --simulate")
     port = port or recorded.get("port")
     hot_folder = hot_folder or recorded.get("hot_folder")
     if not port or not hot_folder:
         raise SessionError(f"{folder}/session.json names no port or hot folder; give them")
-    settings = CaptureSettings.from_json(recorded.get("capture", {}))
+    settings = CaptureSettings.from_json(recorded.get("capture") or {})
+    if not Path(hot_folder).is_dir():
+        raise SessionError(f"hot folder {hot_folder} does not exist (or is not a folder)")
+    session_progress(folder).check_unchanged()
     hot = HotFolder(hot_folder, settle_s=settle_s)
+    if on_session is not None:
+        on_session(folder)
     with Dome.open(port, codec=codec, watchdog_ms=settings.watchdog_ms) as dome:
         return CaptureSequencer(dome, hot, folder, settings=settings,
                                 retry_dead=retry_dead).run(progress=progress)
@@ -160,20 +239,15 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
     if session_dir is not None:
         folder = Path(session_dir)
         data = load_session(folder)
-        sim = data.get("settings", {}).get("simulate")
-        if not sim:
-            raise SessionError(f"{folder} was not captured with --simulate: resume it on a dome")
-        leds, size, faults, seed = sim["leds"], tuple(sim["size"]), sim["faults"], sim["seed"]
-        rates, dark = sim.get("rates"), data["dark"]
-        config = SimulationConfig(**{k: (tuple(v) if isinstance(v, list) else v)
-                                     for k, v in sim.get("config", {}).items()})
+        leds, size, faults, seed, rates, config = _recorded_simulation(data, folder / SESSION_FILE)
+        dark = data["dark"]
         recorded = data["settings"].get("capture")
         settings = CaptureSettings.from_json(recorded) if recorded else None
         run_seed = seed + 1000 * int(data.get("runs", 0))
+        session_progress(folder).check_unchanged()
     else:
-        unknown = sorted(set(faults) - set(ALL_FAULTS))
-        if unknown:
-            raise ValueError(f"faults must be among {', '.join(ALL_FAULTS)}; got {unknown}")
+        size = check_simulation(leds=leds, size=tuple(size), faults=list(faults), seed=seed,
+                                rates=rates)
         if captures_dir is None:
             raise ValueError("captures_dir is required for a new session")
         config = config or SimulationConfig()
@@ -226,15 +300,60 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
     return result
 
 
+def _recorded_simulation(data: dict, path: Path):
+    """The simulation a session recorded: ``(leds, size, faults, seed, rates, config)``.
+
+    Raises
+    ------
+    SessionError
+        Naming ``path`` and the field, for anything missing, of the wrong type or out of range.
+    """
+    sim = data["settings"].get("simulate")
+    if not isinstance(sim, dict):
+        raise SessionError(f"{path.parent} was not captured with --simulate: resume it on a dome")
+    for key in ("leds", "size", "faults", "seed"):
+        if key not in sim:
+            raise SessionError(f"{path}: 'settings.simulate.{key}' is missing")
+    size, faults = sim["size"], sim["faults"]
+    try:
+        if not isinstance(size, list):
+            raise ValueError(f"size must be [width, height], got {size!r}")
+        if not isinstance(faults, list):
+            raise ValueError(f"faults must be a list, got {faults!r}")
+        rates = sim.get("rates") or {}
+        if not isinstance(rates, dict):
+            raise ValueError(f"rates must be an object, got {rates!r}")
+        size = check_simulation(leds=sim["leds"], size=tuple(size), faults=faults,
+                                seed=sim["seed"], rates=rates)
+    except ValueError as exc:
+        raise SessionError(f"{path}: settings.simulate: {exc}") from None
+    if max(data["leds"]) > sim["leds"]:
+        raise SessionError(f"{path}: 'leds' names LED {max(data['leds'])} but the simulated dome "
+                           f"has {sim['leds']} (settings.simulate.leds)")
+    try:
+        config = SimulationConfig.from_json(sim.get("config") or {})
+    except (ValueError, TypeError) as exc:
+        raise SessionError(f"{path}: settings.simulate.config: {exc}") from None
+    return sim["leds"], size, list(faults), sim["seed"], rates, config
+
+
 def resume_session(session_dir, *, progress: Progress | None = None, port: str | None = None,
-                   hot_folder=None, retry_dead: bool = False) -> CaptureResult:
+                   hot_folder=None, retry_dead: bool = False,
+                   on_session: Callable[[Path], None] | None = None) -> CaptureResult:
     """Shoot only what ``session_dir`` still misses, with the session's own settings.
 
     A simulated session restarts the simulated dome and camera; a real one reopens its port
-    (or ``port``) and watches its hot folder (or ``hot_folder``).
+    (or ``port``) and watches its hot folder (or ``hot_folder``). ``on_session`` is called with
+    the folder once it has been checked, before anything is shot.
+
+    Raises
+    ------
+    SessionError
+        The folder is no session, its session.json or journal is damaged, or a captured frame
+        no longer matches its journaled sha256; nothing is changed.
     """
     data = load_session(session_dir)
-    if data.get("settings", {}).get("simulate"):
-        return simulate_capture(session_dir=session_dir, progress=progress)
+    if data["settings"].get("simulate"):
+        return simulate_capture(session_dir=session_dir, progress=progress, on_session=on_session)
     return capture(session_dir, port=port, hot_folder=hot_folder, progress=progress,
-                   retry_dead=retry_dead)
+                   retry_dead=retry_dead, on_session=on_session)

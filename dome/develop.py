@@ -16,8 +16,15 @@ is kept). JPEG and TIFF captures are accepted too (JPEG and 8-bit files are deco
 One frame's development is :mod:`dome.recipe` (:func:`develop_frame`, :data:`RECIPE`), the
 flat-field gain :mod:`dome.flatfield` (:func:`flat_gain`); both are re-exported here.
 
-Output: ``developed/led-NNN.png`` (or ``.tiff``), 16-bit linear RGB, one per LED and nothing
-else, plus sRGB previews in ``developed/previews/``; the folder is built aside and swapped in.
+Output: ``developed/led-NNN.png`` (or ``.tiff``), 16-bit linear RGB, one per LED, plus sRGB
+previews in ``developed/previews/``. The folder is built aside and swapped in whole, and every
+file of the old one that develop does not write itself (``lights.lp``, ``calib.json``,
+``calib-contact.png``...) is kept, byte for byte (:mod:`dome.developed`).
+
+Before anything is developed, every frame the journal records is checked against its journaled
+sha256: a captured frame that is missing, damaged or replaced (a corrupt RAW would otherwise
+develop into a black image without a word) is refused, naming the file; so are two files for
+one LED, and a RAW whose header claims more pixels than :func:`formats.images.max_pixels`.
 
 Examples
 --------
@@ -31,23 +38,26 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import math
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from dome.developed import check_target, replacing
 from dome.errors import DevelopError, SessionError
 from dome.flatfield import flat_gain
-from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES
+from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES, sha256_bytes
 from dome.recipe import _COLOR_SPACES, RECIPE, camera_white_balance, develop_frame
+from dome.session import RAW_DIR, journaled_frames, load_session, update_session
 from formats.colour import srgb_encode
-from formats.durable import staged_folder
-from dome.session import RAW_DIR, load_session, update_session
 
-__all__ = ["DevelopResult", "RECIPE", "camera_white_balance", "develop_frame", "develop_frames",
-           "develop_session", "flat_gain", "stack_white_balance"]
+__all__ = ["DevelopResult", "MAX_WB", "RECIPE", "camera_white_balance", "develop_frame",
+           "develop_frames", "develop_session", "flat_gain", "stack_white_balance", "verify_frames"]
 
 _FORMATS = {"png": ".png", "tiff": ".tiff"}
+#: The largest white-balance multiplier accepted (LibRaw's own are a few units).
+MAX_WB = 64.0
 
 
 @dataclasses.dataclass
@@ -78,16 +88,51 @@ class DevelopResult:
 
 
 def _frames(folder: Path) -> tuple[dict[int, Path], Path | None]:
+    """The ``raw/led-NNN.*`` frames by LED and ``raw/dark.*``; two files for one LED are refused."""
     frames, dark = {}, None
     raw = folder / RAW_DIR
     for path in sorted(raw.iterdir()) if raw.is_dir() else []:
         if not path.is_file() or path.suffix.lower() not in RAW_SUFFIXES | IMAGE_SUFFIXES:
             continue
         if path.stem == "dark":
+            if dark is not None:
+                raise DevelopError(f"{raw}: two dark frames, {dark.name} and {path.name}; keep one")
             dark = path
         elif path.stem.startswith("led-") and path.stem[4:].isdigit():
-            frames[int(path.stem[4:])] = path
+            led = int(path.stem[4:])
+            if led in frames:
+                raise DevelopError(f"{raw}: two frames for LED {led}, {frames[led].name} and "
+                                   f"{path.name}; keep one")
+            frames[led] = path
     return frames, dark
+
+
+def verify_frames(session_dir) -> None:
+    """Check every frame the journal records against the file in ``raw/``.
+
+    A frame is developed only as it was captured: one whose file is missing, or whose bytes no
+    longer have the journaled sha256 (damaged, truncated, replaced), is refused. Frames the
+    journal does not know (a session put together by hand) are developed as they are.
+
+    Raises
+    ------
+    DevelopError
+        Naming the first such frame.
+    SessionError
+        The journal itself is damaged.
+    """
+    folder = Path(session_dir)
+    records, dark_record, _ = journaled_frames(folder)
+    for what, record in sorted(records.items()) + ([("dark", dark_record)] if dark_record else []):
+        path = folder / record["file"]
+        label = "dark frame" if what == "dark" else f"LED {what}"
+        if not path.is_file():
+            raise DevelopError(f"{path}: missing, but the journal records it as the captured "
+                               f"{label}; restore it, or shoot it again with rtiflow capture --resume")
+        if sha256_bytes(path.read_bytes()) != record["sha256"]:
+            raise DevelopError(f"{path}: its sha256 no longer matches the journal: the captured "
+                               f"{label} was damaged or replaced after the capture; restore it "
+                               f"from a backup (nothing was developed)")
 
 
 def _write(path: Path, rgb: np.ndarray) -> None:
@@ -118,8 +163,14 @@ def _check_options(*, workers, fmt, output_color, wb) -> None:
         raise ValueError(f"fmt must be one of {sorted(_FORMATS)}, got {fmt!r}")
     if output_color not in _COLOR_SPACES:
         raise ValueError(f"output_color must be one of {_COLOR_SPACES}, got {output_color!r}")
-    if wb is not None and (len(wb) != 4 or min(wb) <= 0):
-        raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}")
+    if wb is not None:
+        try:
+            values = [float(v) for v in wb]
+        except (TypeError, ValueError):
+            raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), got {wb}") from None
+        if len(values) != 4 or not all(math.isfinite(v) and 0 < v <= MAX_WB for v in values):
+            raise ValueError(f"wb must be 4 positive multipliers (R, G, B, G2), each finite and at "
+                             f"most {MAX_WB:g}, got {wb}")
 
 
 def develop_frames(session_dir, leds, *, out_dir, wb=None, flat=None, dark: bool = True,
@@ -132,7 +183,8 @@ def develop_frames(session_dir, leds, *, out_dir, wb=None, flat=None, dark: bool
     processes or Dask workers: give each the same ``wb`` (:func:`stack_white_balance`) and
     its own ``leds``; ``out_dir`` (created) gets ``led-NNN.png`` and ``previews/led-NNN.jpg``.
     Files are written in place: point ``out_dir`` at a staging folder and rename it when
-    every part is done.
+    every part is done. The frames are not checked against the journal here: call
+    :func:`verify_frames` first (:func:`develop_session` does).
 
     Parameters
     ----------
@@ -206,15 +258,20 @@ def develop_session(session_dir, *, workers: int = 2, wb=None, flat=None, dark: 
     folder = Path(session_dir)
     load_session(folder)
     _check_options(workers=workers, fmt=fmt, output_color=output_color, wb=wb)
+    out = folder / "developed"
+    check_target(out)
     frames, dark_path = _frames(folder)
     if not frames:
         raise SessionError(f"{folder / RAW_DIR}: no led-NNN frames to develop")
+    verify_frames(folder)
+    if flat:
+        load_session(flat)
+        verify_frames(flat)
     dark_path = dark_path if dark else None
     if wb is None:
         wb = stack_white_balance(folder)
-    out = folder / "developed"
     files, shots = {}, {}
-    with staged_folder(out, overwrite=True) as work:
+    with replacing(out) as work:
         clipped = develop_frames(folder, sorted(frames), out_dir=work, wb=wb, flat=flat,
                                  dark=dark, output_color=output_color, fmt=fmt,
                                  previews=previews, workers=workers, progress=progress)

@@ -34,9 +34,11 @@ import numpy as np
 
 from dome.dng import tiff_complete
 from dome.errors import CaptureError
+from formats.errors import ImageFileError
+from formats.images import check_pixels
 
 __all__ = ["FRAME_SUFFIXES", "IMAGE_SUFFIXES", "RAW_SUFFIXES", "FrameError", "FrameInfo",
-           "inspect_frame", "sha256_bytes"]
+           "check_raw_pixels", "inspect_frame", "sha256_bytes"]
 
 RAW_SUFFIXES = frozenset({".dng", ".nef", ".nrw", ".cr2", ".cr3", ".arw", ".raf", ".orf", ".rw2",
                           ".pef", ".srw", ".3fr", ".iiq", ".erf", ".raw"})
@@ -86,11 +88,33 @@ def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def check_raw_pixels(raw, path, *, error: type[Exception] = ImageFileError) -> None:
+    """Refuse an open RAW whose header claims more pixels than the limit, before it is unpacked.
+
+    LibRaw reads the header on open and allocates the image only when the pixels are asked
+    for; ``raw.sizes`` (the sensor's and the output's) are checked with
+    :func:`formats.images.check_pixels` (:func:`formats.images.max_pixels`, 268 megapixels
+    unless ``RTIFLOW_MAX_PIXELS`` says otherwise).
+
+    Raises
+    ------
+    error
+        ``"<path>: RAW header claims 100000x100000 pixels ..."``.
+    """
+    sizes = raw.sizes
+    for width, height in ((sizes.raw_width, sizes.raw_height), (sizes.width, sizes.height)):
+        check_pixels(width, height, path, error=error, what="RAW header claims")
+
+
 def _raw_stats(data: bytes, path: Path) -> tuple[int, int, float, int]:
     import rawpy
 
     try:
         with rawpy.imread(io.BytesIO(data)) as raw:
+            try:
+                check_raw_pixels(raw, path)
+            except ImageFileError as exc:
+                raise FrameError("size", str(exc)) from None
             visible = raw.raw_image_visible.astype(np.float32)
             colors = raw.raw_colors_visible.copy()
             black = np.asarray(raw.black_level_per_channel, np.float32)[colors]

@@ -23,12 +23,13 @@ Examples
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import numpy as np
 
 from dome.errors import DevelopError
-from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES
+from dome.frames import IMAGE_SUFFIXES, RAW_SUFFIXES, check_raw_pixels
 from formats.colour import srgb_decode
 from formats.images import read_image
 
@@ -45,9 +46,15 @@ def _read_raw(path: Path):
     import rawpy
 
     try:
-        return rawpy.imread(io.BytesIO(path.read_bytes()))
+        raw = rawpy.imread(io.BytesIO(path.read_bytes()))
     except (rawpy.LibRawError, OSError) as exc:
         raise DevelopError(f"{path}: cannot be read as RAW ({exc})") from None
+    try:  # the header's size, before LibRaw allocates anything of that size
+        check_raw_pixels(raw, path, error=DevelopError)
+    except BaseException:
+        raw.close()
+        raise
+    return raw
 
 
 def camera_white_balance(path) -> list[float]:
@@ -56,8 +63,9 @@ def camera_white_balance(path) -> list[float]:
         wb = [float(v) for v in raw.camera_whitebalance]
     if wb[3] == 0:
         wb[3] = wb[1]
-    if min(wb[:3]) <= 0:
-        raise DevelopError(f"{path}: no usable camera white balance ({wb}); give one")
+    if not all(math.isfinite(v) for v in wb) or min(wb) <= 0 \
+            or not all(v / wb[1] <= 64 for v in wb):
+        raise DevelopError(f"{path}: no usable camera white balance ({wb}); give one (--wb)")
     return [v / wb[1] for v in wb]
 
 

@@ -118,6 +118,7 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
         """
         folder = self.session_dir
         before = session_progress(folder, retry_dead=self.retry_dead)
+        before.check_unchanged()  # a damaged or replaced frame is refused, never shot over
         self._frames = dict(before.done)
         self._dead = list(before.dead)
         self._known = {r["sha256"] for r in before.done.values()}

@@ -14,9 +14,13 @@ ValueError: level must be in 1..255, got 0
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
-__all__ = ["CaptureResult", "CaptureSettings"]
+__all__ = ["CaptureResult", "CaptureSettings", "MAX_WAIT_S"]
+
+#: The longest wait any capture setting may ask for, in seconds (an hour).
+MAX_WAIT_S = 3600.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,18 +70,30 @@ class CaptureSettings:
     expected_size: tuple[int, int] | None = None
 
     def __post_init__(self):
-        if not 1 <= self.level <= 255:
-            raise ValueError(f"level must be in 1..255, got {self.level}")
-        if not 1 <= self.pulse_ms <= 10_000:
-            raise ValueError(f"pulse_ms must be in 1..10000, got {self.pulse_ms}")
-        for name in ("frame_timeout_s", "keepalive_s", "reconnect_timeout_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.drain_s < 0 or not 0 <= self.min_signal < 1:
-            raise ValueError(f"drain_s must be >= 0 and min_signal in [0, 1), got "
-                             f"{self.drain_s}, {self.min_signal}")
-        if self.max_shots < 1 or self.max_recoveries < 0:
-            raise ValueError("max_shots must be >= 1 and max_recoveries >= 0")
+        ints = {"level": (1, 255), "pulse_ms": (1, 10_000), "max_shots": (1, 100),
+                "watchdog_ms": (100, 600_000), "max_recoveries": (0, 10_000)}
+        for name, (low, high) in ints.items():
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ValueError(f"{name} must be an integer, got {value!r}")
+            if not low <= value <= high:
+                raise ValueError(f"{name} must be in {low}..{high}, got {value}")
+        floats = {"frame_timeout_s": (0.0, MAX_WAIT_S, False), "drain_s": (0.0, MAX_WAIT_S, True),
+                  "keepalive_s": (0.0, MAX_WAIT_S, False),
+                  "reconnect_timeout_s": (0.0, MAX_WAIT_S, False), "min_signal": (0.0, 1.0, True)}
+        for name, (low, high, low_ok) in floats.items():
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+            if not (math.isfinite(value) and (low <= value if low_ok else low < value)
+                    and value <= high and not (name == "min_signal" and value == high)):
+                rule = {"min_signal": "in [0, 1)", "drain_s": f"in [0, {MAX_WAIT_S:g}]"}.get(
+                    name, f"> 0 and <= {MAX_WAIT_S:g}")
+                raise ValueError(f"{name} must be {rule}, got {value}")
+        size = self.expected_size
+        if size is not None and not (len(size) == 2 and all(
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000 for v in size)):
+            raise ValueError(f"expected_size must be (width, height) of positive integers, got {size!r}")
 
     def to_json(self) -> dict:
         """Return the settings as a JSON-able dict."""
@@ -87,11 +103,22 @@ class CaptureSettings:
 
     @classmethod
     def from_json(cls, data: dict) -> CaptureSettings:
-        """Return settings from :meth:`to_json` output (unknown keys ignored)."""
+        """Return settings from :meth:`to_json` output (unknown keys ignored).
+
+        Raises
+        ------
+        ValueError
+            A value of the wrong type or out of range, naming the field.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"capture settings must be an object, got {type(data).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         kwargs = {k: v for k, v in data.items() if k in names}
-        if kwargs.get("expected_size"):
-            kwargs["expected_size"] = tuple(kwargs["expected_size"])
+        size = kwargs.get("expected_size")
+        if size is not None:
+            if not isinstance(size, (list, tuple)):
+                raise ValueError(f"expected_size must be [width, height], got {size!r}")
+            kwargs["expected_size"] = tuple(size) or None
         return cls(**kwargs)
 
 

@@ -186,6 +186,16 @@ class Simulator:
         with self._lock:
             self._actions.append(("unplug", float(seconds)))
 
+    def replug(self) -> None:
+        """Plug a pulled cable back in now, before the time :meth:`unplug` gave is up."""
+        with self._lock:
+            self._actions.append(("replug", 0.0))
+
+    @property
+    def plugged(self) -> bool:
+        """Get whether the cable is in: the device path is there and leads to a pty."""
+        return self._master >= 0
+
     def counts(self) -> dict[str, int]:
         """Return how many faults of each kind were injected so far."""
         out: dict[str, int] = {}
@@ -242,6 +252,8 @@ class Simulator:
                 if action == "unplug" and self._master >= 0:
                     self._log("unplug", "manual")
                     self._pull(now, seconds)
+                elif action == "replug" and self._master < 0 and self._replug_at is not None:
+                    self._replug_at = now
             if self._master < 0:
                 if self._replug_at is not None and now >= self._replug_at:
                     self._plug(now)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -32,9 +33,34 @@ from dome.driver import Dome
 from dome.transport import Transport
 
 __all__ = ["FrameCheck", "ScriptedTransport", "check_simulated_session", "expected_exchange",
-           "find_highlights"]
+           "find_highlights", "wait_until"]
 
 Pair = tuple[bytes | None, bytes | None]
+
+
+def wait_until(condition, *, what: str, timeout: float = 60.0, poll_s: float = 0.005):
+    """Return ``condition()``'s first true value; fail loudly if none comes within ``timeout``.
+
+    For tests that wait for an event (a file appears, a thread has done something), never for a
+    fixed time: ``timeout`` is a generous upper bound, the wait ends as soon as it is true.
+
+    Examples
+    --------
+    >>> wait_until(lambda: 42, what="the answer")
+    42
+    >>> wait_until(lambda: False, what="never", timeout=0.01)
+    Traceback (most recent call last):
+    ...
+    AssertionError: waited 0.01 s for never
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"waited {timeout:g} s for {what}")
+        time.sleep(poll_s)
 
 
 class ScriptedTransport(Transport):

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import abc
 import logging
+import os
+import stat
 import time
 
 import serial
@@ -34,7 +36,7 @@ try:  # pyserial's POSIX backend lets termios.error (not an OSError) escape from
 except ImportError:  # pragma: no cover - Windows
     _LINK_ERRORS = (serial.SerialException, OSError)
 
-__all__ = ["SerialTransport", "Transport", "open_transport"]
+__all__ = ["SerialTransport", "Transport", "check_port", "open_transport"]
 
 log = logging.getLogger(__name__)
 
@@ -180,3 +182,43 @@ def open_transport(port: str | serial.SerialBase | Transport, **kwargs) -> Trans
     if isinstance(port, Transport):
         return port
     return SerialTransport(port, **kwargs)
+
+
+def check_port(port: str) -> None:
+    """Refuse a port that can never be a dome's: empty, a regular file or a folder, a bad URL.
+
+    A device path must be a character device when it exists (a missing one is reported when it
+    is opened: a dome may be plugged in later); a pyserial URL (``loop://``, ``socket://...``)
+    must name a protocol pyserial knows. Nothing is opened.
+
+    Raises
+    ------
+    DomePortError
+        Naming the port and the problem.
+
+    Examples
+    --------
+    >>> check_port("loop://")
+    >>> check_port("/")
+    Traceback (most recent call last):
+    ...
+    dome.errors.DomePortError: / is a folder, not a serial device
+    """
+    if not isinstance(port, str) or not port.strip() or any(ord(c) < 32 for c in port):
+        raise DomePortError(f"must be a serial device or a pyserial URL, got {str(port)[:40]!r}")
+    if "://" in port:
+        try:
+            serial.serial_for_url(port, do_not_open=True)
+        except (ValueError, serial.SerialException) as exc:
+            raise DomePortError(f"{port} is not a pyserial URL ({exc})") from None
+        return
+    try:
+        mode = os.stat(port).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise DomePortError(f"{port}: {exc.strerror or exc}") from None
+    if not stat.S_ISCHR(mode):
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a regular file" if stat.S_ISREG(mode)
+                else "not a character device")
+        raise DomePortError(f"{port} is {kind}, not a serial device")

@@ -40,7 +40,7 @@ from PIL import Image, ImageFile
 from encode.errors import BundleError
 from formats.bundle import PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
 from formats.durable import staged_folder
-from formats.images import read_image
+from formats.images import read_header, read_image
 from formats.info_json import bundle_folder, format_info, parse_info
 from formats.info_json import read_info as formats_read_info
 
@@ -155,11 +155,32 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
     return target
 
 
+def plane_qualities(info: BundleInfo) -> list[int]:
+    """The JPEG quality of each plane image: the rate control's choice, else ``info.quality``.
+
+    The choice is recorded under ``rtiflow.rate.plane_quality`` (:mod:`encode.ratecontrol`);
+    relight's one ``quality`` field then holds the highest of them.
+
+    Examples
+    --------
+    >>> info = BundleInfo(type="ptm", colorspace="rgb", width=1, height=1, nplanes=9, quality=90,
+    ...                   scale=np.ones(9), bias=np.zeros(9), lights=np.zeros((0, 3)))
+    >>> plane_qualities(info)
+    [90, 90, 90]
+    """
+    chosen = (info.extra.get("rate") or {}).get("plane_quality")
+    if chosen is not None and len(chosen) == info.njpegs:
+        return [int(q) for q in chosen]
+    return [int(info.quality)] * info.njpegs
+
+
 def _write_planes(folder: Path, bundle: Bundle) -> None:
     """Write the bundle's plane JPEGs into ``folder``, two at a time when memory allows."""
     # Pillow releases the GIL while it encodes: two planes at a time use both cores, when
     # their working memory fits the writer's budget.
     buffers = threading.local()  # one RGBX buffer per writer thread, reused plane after plane
+
+    qualities = plane_qualities(bundle.info)
 
     def save(j: int) -> None:
         if getattr(buffers, "rgbx", None) is None:
@@ -167,7 +188,7 @@ def _write_planes(folder: Path, bundle: Bundle) -> None:
         _save_jpeg(
             folder / f"plane_{j}.jpg",
             bundle.planes[..., 3 * j : 3 * j + 3],
-            bundle.info.quality,
+            qualities[j],
             keep_rgb=bundle.info.colorspace != "rgb",
             rgbx=buffers.rgbx,
         )
@@ -205,9 +226,18 @@ def read_info(path) -> BundleInfo:
 
 
 def _load_plane(path: Path, info: BundleInfo) -> np.ndarray:
-    """Decode one plane JPEG to RGB uint8 (:func:`formats.images.read_image`: no EXIF rotation)."""
+    """Decode one plane JPEG to RGB uint8 (:func:`formats.images.read_image`: no EXIF rotation).
+
+    The size its header claims is compared with ``info.json`` first, so a plane that claims
+    another size is refused before it is decoded.
+    """
     if not path.is_file():
         raise BundleError(f"{path}: missing plane image")
+    header = read_header(path, error=BundleError)
+    if header is not None and (header.width, header.height) != (info.width, info.height):
+        raise BundleError(
+            f"{path}: plane is {header.width}x{header.height}, info.json says {info.width}x{info.height}"
+        )
     image = read_image(path, channels="bgr", error=BundleError)  # as decoded: no channel copy
     if image.dtype != np.uint8:
         raise BundleError(f"{path}: plane image has {image.dtype} samples, expected 8-bit")

@@ -23,6 +23,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from pathlib import Path
 
@@ -41,7 +42,11 @@ from encode.options import (
     check_holdout,
     parse_sample_budget,
 )
+from encode.ratecontrol import RateChoice, choose_rate
+from encode.render import render
 from encode.stack import PixelStack, band_rows_for, run_parallel
+from formats.info_json import format_info
+from formats.overlap import check_outside_inputs
 
 __all__ = [
     "METHODS",
@@ -133,6 +138,39 @@ def _project(stack: PixelStack, fitted, nplanes: int, workers: int, tick) -> np.
 
     run_parallel(project, len(stack.bands), workers, tick)
     return planes
+
+
+#: Sample pixels on which the fit's own error is measured for the rate control.
+RATE_PIXELS = 65536
+
+
+def _light_errors(info: BundleInfo, planes: np.ndarray, pick: np.ndarray, sample: np.ndarray) -> np.ndarray:
+    """Per fit light, the squared error of the unquantised-by-JPEG bundle on the pixel sample."""
+    count = min(len(pick), RATE_PIXELS)
+    rows = np.linspace(0, len(pick) - 1, count).astype(np.int64)
+    flat = planes.reshape(-1, planes.shape[2])[pick[rows]][:, None, :]
+    tiny = Bundle(dataclasses.replace(info, width=1, height=count), flat)
+    truth = sample[rows].astype(np.float32)
+    return np.array([float(np.mean((np.clip(render(tiny, light)[:, 0], 0, 255) - truth[:, j]) ** 2))
+                     for j, light in enumerate(info.lights)])
+
+
+def _cv_psnr(extra: dict) -> float | None:
+    """The leave-one-light-out PSNR the fit's tuning measured, if it ran."""
+    for key in ("prior", "sigma", "ridge"):
+        value = (extra.get(key) or {}).get("loo_psnr")
+        if value is not None:
+            return float(value)
+    return None
+
+
+def _rate(info: BundleInfo, planes: np.ndarray, opts: EncodeOptions, pick, sample, fit_extra: dict) -> RateChoice:
+    """The plane images' qualities (:mod:`encode.ratecontrol`) for ``opts``."""
+    if opts.quality is not None:
+        return choose_rate(planes, info, quality=opts.quality)
+    return choose_rate(planes, info, target_kb=opts.target_kb, target_psnr=opts.target_psnr,
+                       light_mse=_light_errors(info, planes, pick, sample), cv_psnr=_cv_psnr(fit_extra),
+                       overhead=len(format_info(info)))
 
 
 def _options(options: EncodeOptions | None, keywords: dict) -> EncodeOptions:
@@ -243,7 +281,6 @@ def encode_images(
             regularisation=opts.regularisation,
             resolution=opts.resolution,
         )
-        del sample
         nplanes = opts.planes
         planes = _project(stack, fitted, nplanes, opts.workers, tick)
     finally:
@@ -268,12 +305,15 @@ def encode_images(
         scale=fitted.scale,
         bias=fitted.bias,
         lights=ell[fit],
-        quality=opts.quality,
+        quality=95 if opts.quality is None else opts.quality,  # the rate control sets it
         colorprofile=opts.colorprofile,
         extra=extra,
         **fitted.info,
     )
-    return Bundle(info, planes)
+    rate = _rate(info, planes, opts, pick, sample, fitted.extra)
+    sample = None  # the pixel sample is no longer needed
+    extra["rate"] = rate.record()
+    return Bundle(dataclasses.replace(info, quality=max(rate.qualities), extra=extra), planes)
 
 
 def encode_folder_to(
@@ -291,12 +331,44 @@ def encode_folder_to(
     """Encode and write the bundle to ``out_dir`` atomically; return the folder.
 
     ``out_dir`` is checked first: an existing one is an :class:`InputError` unless
-    ``overwrite``, and it is replaced only once the new bundle is complete. Other parameters as
+    ``overwrite``, one that holds or lies inside an input is an
+    :class:`formats.overlap.OverlapError`, and it is replaced only once the new bundle is complete. Other parameters as
     :func:`encode_images`.
     """
     out = Path(out_dir)
     if out.exists() and not overwrite:
         raise InputError(f"{out}: output folder already exists (use --overwrite to replace it)")
+    paths = list(paths)
+    check_outside_inputs(out, paths, replacing=overwrite)
     opts = _options(options, keywords)
     bundle = encode_images(paths, lights, opts, progress=progress, tmp_dir=tmp_dir, band_bytes=band_bytes)
-    return write_bundle(out, bundle, overwrite=overwrite)
+    written = write_bundle(out, bundle, overwrite=overwrite)
+    reachable = "smallest_kb" not in bundle.info.extra["rate"]["predicted"]
+    for _ in range(TARGET_TRIES if opts.target_kb is not None and reachable else 0):
+        size = folder_bytes(written)
+        if abs(size / (1024 * opts.target_kb) - 1) <= TARGET_TOLERANCE:
+            break
+        bundle = retarget(bundle, 1024 * opts.target_kb * (1024 * opts.target_kb) / size)
+        written = write_bundle(out, bundle, overwrite=True)
+    return written
+
+
+#: How close ``target_kb`` must come (a fraction), and how many rewrites may get it there.
+TARGET_TOLERANCE = 0.03
+TARGET_TRIES = 3
+
+
+def folder_bytes(folder) -> int:
+    """Bytes of the files of a bundle folder."""
+    return sum(p.stat().st_size for p in Path(folder).iterdir() if p.is_file())
+
+
+def retarget(bundle: Bundle, target_bytes: float) -> Bundle:
+    """``bundle`` with plane qualities chosen again for a corrected byte estimate."""
+    from encode.ratecontrol import choose_qualities, measure_curves
+
+    info = bundle.info
+    curves = measure_curves(bundle.planes, info, overhead=len(format_info(info)))
+    chosen = choose_qualities(curves, target_bytes=target_bytes)
+    rate = {**info.extra["rate"], "plane_quality": list(chosen)}
+    return Bundle(dataclasses.replace(info, quality=max(chosen), extra={**info.extra, "rate": rate}), bundle.planes)

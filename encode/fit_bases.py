@@ -3,10 +3,20 @@
 :func:`fit_method` takes a sample of pixels (S, N, 3) at the N fit lights and returns everything
 the projection pass and ``info.json`` need: the projector, per-plane ``scale``/``bias`` from the
 sample's coefficients (0.25 %/99.75 % quantiles, as relight), the quantised basis and ``range``
-for the PCA types, and the cross-validated settings (RBF sigma; BILINEAR prior width, Tikhonov
-weight, polynomial-prior blend and polynomial, grid smoothing, :mod:`encode.resample`; PTM/LPTM/HSH ridge
-weight) with how they were chosen (:mod:`encode.tuning`). A BILINEAR encode given both ``sigma``
-and ``regularisation``, or one of them, keeps relight's Gaussian-only prior.
+for the PCA types, and the cross-validated settings (RBF sigma; the BILINEAR resampling prior and
+its correction, :mod:`encode.resample`; PTM/LPTM/HSH ridge weight) with how they were chosen
+(:mod:`encode.tuning`).
+
+BILINEAR's prior is the kriging one (:data:`BILINEAR_PRIOR`): its mean, length and nugget and
+the Tikhonov and smoothing weights are chosen by leave-one-light-out among 96 candidates
+(:func:`encode.tuning.choose_kriging_prior`). ``prior="gaussian"`` selects the former search
+(relight's Gaussian kernel or a polynomial fit, :func:`encode.tuning.choose_bilinear_prior`),
+which never wins that cross-validation at the 12×12 grid on RealRTI items 3/7/10 or the two
+SynthRTI sets (by 0.75 to 6.4 dB of LOO PSNR, benchmarks/results/encode_quality.md), and an
+encode given ``sigma`` keeps relight's Gaussian-only prior of that width. ``info.json`` records
+the choice under ``rtiflow.prior``: ``family``, the parameters, ``loo_psnr`` and the best
+candidates (kriging: rows of ``candidate_columns``, mean, length, noise, regularisation,
+smoothing and LOO PSNR).
 
 Examples
 --------
@@ -30,6 +40,7 @@ import numpy as np
 
 from formats.colour import rgb_to_ycc, ycc_to_rgb
 from encode.fit import lptm_projector, pca_projector, polynomial_projector, response_operator
+from encode.options import EncodeOptions
 from encode.pca import mrgb_basis, mycc_basis
 from encode.quantise import (
     coefficient_range,
@@ -39,18 +50,20 @@ from encode.quantise import (
     quantise_planes,
     scale_bias,
 )
-from encode.resample import resample, resample_matrix
+from encode.resample import PRIOR_FAMILIES, resample, resample_matrix
 from encode.tuning import (
+    KRIGING_REGULARISATIONS,
     PRIOR_FACTORS,
     REGULARISATIONS,
     choose_bilinear_prior,
+    choose_kriging_prior,
     choose_rbf_sigma,
     choose_ridge,
     default_sigma,
 )
 from encode.weights import hsh_weights, ptm_weights
 
-__all__ = ["Fitted", "fit_method", "QUANTILE"]
+__all__ = ["Fitted", "fit_method", "QUANTILE", "BILINEAR_PRIOR"]
 
 #: relight's range compression (``-Q``): the planes span the 0.25 % … 99.75 % quantiles.
 QUANTILE = 0.995
@@ -58,6 +71,9 @@ QUANTILE = 0.995
 CV_PIXELS = 8192
 #: Best candidates of the BILINEAR resampling search kept in ``info.json``.
 CV_KEPT = 8
+#: The family of BILINEAR prior searched when ``fit_method`` is given none
+#: (:data:`encode.resample.PRIOR_FAMILIES`; read at each call).
+BILINEAR_PRIOR = "kriging"
 
 
 @dataclass
@@ -118,6 +134,43 @@ def _reconstruct(coeffs, scale, bias, mean, vectors, *, ycc: bool) -> np.ndarray
     return ycc_to_rgb(recon) if ycc else recon
 
 
+def _bilinear_prior(x, lights, resolution: int, sigma, regularisation, prior) -> tuple[np.ndarray, dict]:
+    """BILINEAR's resampling matrix and its ``rtiflow.prior`` record."""
+    family = BILINEAR_PRIOR if prior is None else prior
+    if family not in PRIOR_FAMILIES:
+        raise ValueError(f"prior must be one of {', '.join(PRIOR_FAMILIES)}, got {prior!r}")
+    if sigma is not None:
+        family = "gaussian"
+    if family == "kriging":
+        regs = KRIGING_REGULARISATIONS if regularisation is None else (float(regularisation),)
+        tuning = choose_kriging_prior(x, lights, resolution, regularisations=regs, max_pixels=CV_PIXELS)
+        mean, length, noise, k, mu = tuning.value
+        shape = {"mean": mean, "length": length, "noise": noise, "regularisation": k, "smoothing": mu}
+        matrix = resample_matrix(lights, resolution, **shape)
+        columns = [*shape, "loo_psnr"]
+        return matrix, {"family": "kriging", **shape, **tuning.as_dict(top=CV_KEPT), "candidate_columns": columns}
+    shape = {"blend": 0.0, "polynomial": "hsh9", "smoothing": 0.0}  # relight's resampling
+    if sigma is None and regularisation is None:
+        tuning = choose_bilinear_prior(x, lights, resolution, max_pixels=CV_PIXELS)
+        sigma, regularisation, blend, polynomial, smoothing = tuning.value
+        shape = {"blend": float(blend), "polynomial": polynomial, "smoothing": float(smoothing)}
+        record = {"sigma": sigma, "regularisation": regularisation, **shape, **tuning.as_dict(top=CV_KEPT)}
+    elif sigma is None or regularisation is None:
+        factors = PRIOR_FACTORS if sigma is None else (sigma / default_sigma(len(lights)),)
+        regs = REGULARISATIONS if regularisation is None else (regularisation,)
+        tuning = choose_bilinear_prior(
+            x, lights, resolution, factors=factors, regularisations=regs, blends=(0.0,),
+            smoothings=(0.0,), max_pixels=CV_PIXELS,
+        )
+        sigma = float(sigma) if sigma is not None else tuning.value[0]
+        regularisation = float(regularisation) if regularisation is not None else tuning.value[1]
+        record = {"sigma": sigma, "regularisation": regularisation, **tuning.as_dict()}
+    else:
+        record = {"sigma": sigma, "regularisation": regularisation, "chosen_by": "given"}
+    matrix = resample_matrix(lights, resolution, sigma=sigma, regularisation=regularisation, **shape)
+    return matrix, {"family": "gaussian", **record}
+
+
 def fit_method(
     sample,
     lights,
@@ -128,7 +181,8 @@ def fit_method(
     ycc_base: str = "bilinear",
     sigma: float | None = None,
     regularisation: float | None = None,
-    resolution: int = 8,
+    resolution: int = EncodeOptions.resolution,
+    prior: str | None = None,
 ) -> Fitted:
     """Fit ``method`` to a pixel sample.
 
@@ -146,12 +200,17 @@ def fit_method(
     ycc_base : {"bilinear", "rbf"}, optional
         Interpolation of the ycc basis.
     sigma : float, optional
-        RBF kernel width or BILINEAR prior width; cross-validated when omitted.
+        RBF kernel width, or the width of BILINEAR's Gaussian prior (which it then selects);
+        cross-validated when omitted.
     regularisation : float, optional
-        BILINEAR Tikhonov weight, or the PTM/LPTM/HSH ridge weight (0: plain least squares, as
-        relight); cross-validated when omitted.
+        BILINEAR Tikhonov weight k (the rest of the prior still cross-validated), or the
+        PTM/LPTM/HSH ridge weight (0: plain least squares, as relight); cross-validated when
+        omitted.
     resolution : int, optional
         BILINEAR grid side.
+    prior : {"kriging", "gaussian"}, optional
+        BILINEAR: the family of resampling prior searched (default :data:`BILINEAR_PRIOR`); a
+        given ``sigma`` always means the Gaussian one.
 
     Returns
     -------
@@ -168,27 +227,7 @@ def fit_method(
     extra: dict = {}
     matrix = None
     if kind == "bilinear":
-        shape = {"blend": 0.0, "polynomial": "hsh9", "smoothing": 0.0}  # relight's resampling
-        if sigma is None and regularisation is None:
-            tuning = choose_bilinear_prior(x, lights, resolution, max_pixels=CV_PIXELS)
-            sigma, regularisation, blend, polynomial, smoothing = tuning.value
-            shape = {"blend": float(blend), "polynomial": polynomial, "smoothing": float(smoothing)}
-            extra["prior"] = {
-                "sigma": sigma, "regularisation": regularisation, **shape, **tuning.as_dict(top=CV_KEPT)
-            }
-        elif sigma is None or regularisation is None:
-            factors = PRIOR_FACTORS if sigma is None else (sigma / default_sigma(len(lights)),)
-            regs = REGULARISATIONS if regularisation is None else (regularisation,)
-            tuning = choose_bilinear_prior(
-                x, lights, resolution, factors=factors, regularisations=regs, blends=(0.0,),
-                smoothings=(0.0,), max_pixels=CV_PIXELS,
-            )
-            sigma = float(sigma) if sigma is not None else tuning.value[0]
-            regularisation = float(regularisation) if regularisation is not None else tuning.value[1]
-            extra["prior"] = {"sigma": sigma, "regularisation": regularisation, **tuning.as_dict()}
-        else:
-            extra["prior"] = {"sigma": sigma, "regularisation": regularisation, "chosen_by": "given"}
-        matrix = resample_matrix(lights, resolution, sigma=sigma, regularisation=regularisation, **shape)
+        matrix, extra["prior"] = _bilinear_prior(x, lights, resolution, sigma, regularisation, prior)
         info["resolution"] = int(resolution)
         responses = resample(x, matrix)
     else:

@@ -6,6 +6,13 @@ sRGB as stored, 16-bit and float images as linear (the output of ``rtiflow devel
 converted with the sRGB curve. ``space="srgb"`` or ``"linear"`` overrides that guess. EXIF
 orientation is ignored, as relight does: every image of a stack comes from the same camera pose.
 
+A stack is one capture, so :func:`check_images` takes one size, one bit depth and one kind
+from its headers, before anything is decoded: all colour, or all grey (a monochrome camera; its
+frames are promoted to RGB). A grey frame among colour ones is a wrong file — a preview, a
+channel exported alone — and is refused by name, as a frame of another size is. An alpha
+channel is dropped (RTI has no transparency; exporters add an opaque one), so RGBA and RGB mix.
+Every header is also held to the pixel limit (:func:`formats.images.check_pixels`).
+
 Examples
 --------
 >>> import tempfile, pathlib, numpy as np, cv2
@@ -24,10 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from formats.colour import srgb_decode, srgb_encode
 from encode.errors import InputError
-from encode.probe import ImageHeader, check_images, probe_image
-from formats.images import full_scale
+from formats.colour import srgb_decode, srgb_encode
+from formats.images import check_pixels, full_scale, read_header
 from formats.images import read_image as read_image_file
 
 __all__ = [
@@ -49,9 +55,107 @@ SPACES = ("auto", "srgb", "linear")
 PROFILES = ("sRGB", "RGB")
 
 
+@dataclass(frozen=True)
+class ImageHeader:
+    """What a stack's headers say: size and bits per sample (8, 16 or 32 for float)."""
+
+    width: int
+    height: int
+    bits: int
+
+
+def probe_image(path) -> ImageHeader:
+    """Read an image's size and bit depth from its header (:func:`formats.images.read_header`).
+
+    Raises
+    ------
+    InputError
+        The file is missing, empty, not a JPEG, PNG or TIFF, or its header is broken or does not
+        say the size.
+    """
+    path = Path(path)
+    header = read_header(path, error=InputError)
+    if header is None:
+        raise InputError(f"{path}: not a JPEG, PNG or TIFF image, or its header does not say the image size")
+    return ImageHeader(header.width, header.height, header.bits)
+
+
 def _decode(path: Path, *, bgr: bool = False) -> np.ndarray:
     """Decode a file to an RGB (or BGR) array (H, W, 3) of its stored dtype (uint8, uint16, float32)."""
     return read_image_file(path, channels="bgr" if bgr else "rgb", error=InputError)
+
+
+def check_images(paths) -> ImageHeader:
+    """Check every image's header: under the pixel limit, and one size, bit depth and kind.
+
+    Nothing is decoded: the headers alone decide (:func:`formats.images.read_header`, which no
+    decompression-bomb check of Pillow's stands in front of), so a stack with one bad frame
+    fails at once, naming it.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        The stack's images.
+
+    Returns
+    -------
+    ImageHeader
+        The common size and bit depth.
+
+    Raises
+    ------
+    InputError
+        Naming the first file that is missing, unreadable, claims more pixels than
+        :func:`formats.images.max_pixels`, or differs from the first image in size, bit depth
+        or kind (grey against colour).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np, cv2
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = cv2.imwrite(str(folder / "a.png"), np.zeros((2, 3, 3), np.uint8))
+    >>> _ = cv2.imwrite(str(folder / "b.png"), np.zeros((2, 3), np.uint8))
+    >>> check_images([folder / "a.png", folder / "a.png"])
+    ImageHeader(width=3, height=2, bits=8)
+    >>> check_images([folder / "a.png", folder / "b.png"])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    encode.errors.InputError: .../b.png: grey image but a.png is colour; all images must be colour, or all grey
+    """
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise InputError("no input images")
+    first = None
+    for path in paths:
+        header = read_header(path, error=InputError)
+        if header is None:
+            raise InputError(f"{path}: not a JPEG, PNG or TIFF image, or its header does not say the "
+                             "image size (BigTIFF, a JPEG with its height in a DNL marker)")
+        check_pixels(header.width, header.height, path, error=InputError)
+        if first is None:
+            first = header
+            continue
+        if (header.width, header.height) != (first.width, first.height):
+            raise InputError(
+                f"{path}: image is {header.width}x{header.height} but {paths[0].name} is "
+                f"{first.width}x{first.height}; all images must have the same size"
+            )
+        if header.bits != first.bits:
+            raise InputError(
+                f"{path}: {_depth(header.bits)} image but {paths[0].name} is {_depth(first.bits)}; "
+                "all images must have the same bit depth"
+            )
+        if header.grey != first.grey:
+            kind = lambda h: "grey" if h.grey else "colour"  # noqa: E731
+            raise InputError(
+                f"{path}: {kind(header)} image but {paths[0].name} is {kind(first)}; all images must be "
+                "colour, or all grey"
+            )
+    return ImageHeader(first.width, first.height, first.bits)
+
+
+def _depth(bits: int) -> str:
+    return "32-bit float" if bits == 32 else f"{bits}-bit"
 
 
 def _is_linear(dtype, space: str) -> bool:
@@ -218,7 +322,8 @@ def match_images(folder, names, vectors, *, source: str = "the .lp file") -> Mat
     Names resolve as a path relative to ``folder``, else by their last component, else by that
     component ignoring case. When every name resolves the light file decides the order; when no
     name resolves, the folder's images are taken in sorted name order (relight's only rule) and
-    ``note`` says so.
+    ``note`` says so. Images the light file does not name are left out, and ``note`` names them
+    (a calibration leaves out the frames without a usable highlight).
 
     Parameters
     ----------
@@ -239,7 +344,8 @@ def match_images(folder, names, vectors, *, source: str = "the .lp file") -> Mat
     ------
     InputError
         A zero or non-finite vector, a name that does not resolve while others do, two names for
-        one file, or a number of images that differs from the number of lights.
+        one file, or (when no name resolves) a number of images that differs from the number of
+        lights.
 
     Examples
     --------
@@ -291,10 +397,9 @@ def match_images(folder, names, vectors, *, source: str = "the .lp file") -> Mat
             raise InputError(f"{source}: {seen[key]!r} and {name!r} name the same image {path}")
         seen[key] = name
     extra = [p for p in images if p.resolve() not in seen]
-    if extra:
+    note = None
+    if extra:  # a calibration leaves out the frames without a usable highlight
         listed = ", ".join(p.name for p in extra[:3]) + (" ..." if len(extra) > 3 else "")
-        raise InputError(
-            f"{source}: lists {len(names)} lights but {folder} holds {len(images)} images "
-            f"(not in {source}: {listed})"
-        )
-    return MatchedInputs(tuple(resolved), lights, None)
+        note = (f"{len(extra)} of the {len(images)} images of {folder} are not in {source} and are "
+                f"left out: {listed}")
+    return MatchedInputs(tuple(resolved), lights, note)

@@ -3,8 +3,8 @@ line and the pipeline settings, with the one default of each option.
 
 Examples
 --------
->>> EncodeOptions.quality, EncodeOptions().planes, EncodeOptions(method="hsh").planes
-(95, 18, 27)
+>>> EncodeOptions.method, EncodeOptions.quality, EncodeOptions().planes, EncodeOptions(method="hsh").planes
+('bilinear', None, 12, 27)
 >>> parse_sample_budget("200000px"), parse_sample_budget("48"), format_sample_budget(("MB", 32.0))
 (('px', 200000), ('MB', 48.0), '32MB')
 """
@@ -32,7 +32,12 @@ __all__ = [
 ]
 
 METHODS = ("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc")
-DEFAULT_PLANES = {"ptm": 18, "lptm": 9, "hsh": 27, "rbf": 18, "bilinear": 18, "ycc": 18}
+#: Planes of each method when none are given. The default method, BILINEAR with 12 planes (and
+#: the rate control's per-plane qualities), measures best per byte on RealRTI items 3/7/10 with
+#: every 6th light held out: 31.5 dB held-out PSNR at 357 KB mean, where HSH 27 at q95 gives
+#: 28.4 dB at 468 KB and BILINEAR 18 at q95 with the former prior 30.2 dB at 848 KB
+#: (benchmarks/results/encode_quality.md).
+DEFAULT_PLANES = {"ptm": 18, "lptm": 9, "hsh": 27, "rbf": 18, "bilinear": 12, "ycc": 18}
 _FIXED_PLANES = {"ptm": (9, 18), "lptm": (6, 9), "hsh": (12, 27)}
 #: Interpolation of ``ycc`` bundles, chosen by measurement: on RealRTI items 3/7/10 (every 6th
 #: light held out, 18 planes) the bilinear base beats the RBF base at held-out lights by 0.2 dB
@@ -148,15 +153,26 @@ class EncodeOptions:
     ycc_planes : (int, int), optional
         ``ycc`` only: luma and chroma planes ``(NY, NC)``, 1 <= NC <= NY; None: ``planes`` split
         in three equal parts. Always a tuple for ``ycc`` once made, None otherwise.
-    quality : int
-        JPEG quality of the planes, 1 to 100.
+    quality : int, optional
+        JPEG quality of every plane image, 1 to 100. None (the default): rate control chooses
+        one quality per plane image (:mod:`encode.ratecontrol`) so that the JPEGs cost at most
+        0.1 dB of in-sample PSNR, or to meet ``target_kb`` / ``target_psnr``.
+    target_kb : float, optional
+        The bundle's size in kilobytes (info.json included): the best rendering that fits.
+    target_psnr : float, optional
+        A held-out PSNR (dB) as the leave-one-light-out cross-validation predicts it: the fewest
+        bytes that reach it (the best the fit allows when it cannot). Not with a given ``sigma``
+        or ``regularisation``, which skip the cross-validation.
     sigma : float, optional
         RBF kernel / bilinear prior width (None: cross-validated on the lights).
     regularisation : float, optional
         Bilinear Tikhonov weight (> 0), or ptm/lptm/hsh ridge weight (>= 0, 0 is plain least
         squares); None: cross-validated.
     resolution : int
-        Bilinear grid side, 3 to 20.
+        Bilinear (and bilinear-based ``ycc``) grid side, 3 to 20. The default 12 (relight's is
+        8) was measured with the kriging prior on RealRTI items 3/7/10, 18 planes: 31.90 dB
+        held-out PSNR at 12×12 (601 KB), 30.49 at 8×8 (443 KB), 31.81 at 16×16 (705 KB); 12
+        planes at 12×12 (357 KB) still score 31.52 (benchmarks/results/encode_quality.md).
     holdout : int, optional
         Leave every k-th light (k >= 2) out of the fit; None: none.
     space : {"auto", "srgb", "linear"}
@@ -185,7 +201,7 @@ class EncodeOptions:
     --------
     >>> options = EncodeOptions(method="ycc", ycc_planes=(10, 4), holdout=6)
     >>> options.planes, options.ycc_planes, options.quality
-    (18, (10, 4), 95)
+    (18, (10, 4), None)
     >>> options.warnings[0][:38]
     'ycc layout 10,4 has more luma than chr'
     >>> EncodeOptions(method="ycc") == EncodeOptions(method="ycc", planes=18, ycc_planes=(6, 6))
@@ -201,13 +217,15 @@ class EncodeOptions:
     quality
     """
 
-    method: str = "rbf"
+    method: str = "bilinear"
     planes: int | None = None
     ycc_planes: tuple[int, int] | None = None
-    quality: int = 95
+    quality: int | None = None
+    target_kb: float | None = None
+    target_psnr: float | None = None
     sigma: float | None = None
     regularisation: float | None = None
-    resolution: int = 8
+    resolution: int = 12
     holdout: int | None = None
     space: str = "auto"
     colorprofile: str = "sRGB"
@@ -258,7 +276,24 @@ class EncodeOptions:
             raise OptionError("planes", f"planes: {method} takes {allowed}, got {planes}")
         if method in ("rbf", "bilinear") and (planes % 3 or not 6 <= planes <= 36):
             raise OptionError("planes", f"planes: {method} takes a multiple of 3 from 6 to 36, got {planes}")
-        quality = _integer("quality", self.quality, 1, 100, rule="an integer from 1 to 100")
+        quality = None if self.quality is None else _integer(
+            "quality", self.quality, 1, 100, rule="an integer from 1 to 100")
+        target_kb, target_psnr = self.target_kb, self.target_psnr
+        given = [n for n, v in (("quality", quality), ("target_kb", target_kb), ("target_psnr", target_psnr))
+                 if v is not None]
+        if len(given) > 1:
+            raise OptionError(given[1], f"{given[1]}: give only one of quality, target_kb and target_psnr")
+        if target_kb is not None:
+            target_kb = _number("target_kb", target_kb, rule="a number of kilobytes from 1 to 10000000")
+            if not 1 <= target_kb <= 1e7:
+                raise OptionError("target_kb", f"target_kb must be a number of kilobytes from 1 to 10000000, got {self.target_kb!r}")
+        if target_psnr is not None:
+            target_psnr = _number("target_psnr", target_psnr, rule="a PSNR in dB from 10 to 80")
+            if not 10 <= target_psnr <= 80:
+                raise OptionError("target_psnr", f"target_psnr must be a PSNR in dB from 10 to 80, got {self.target_psnr!r}")
+            if self.sigma is not None or self.regularisation is not None:
+                raise OptionError("target_psnr", "target_psnr: needs the cross-validation, which a given sigma "
+                                  "or regularisation skips")
         sigma = self.sigma
         if sigma is not None:
             sigma = _number("sigma", sigma, rule="a positive number")
@@ -285,6 +320,8 @@ class EncodeOptions:
             ("planes", planes),
             ("ycc_planes", ycc_planes),
             ("quality", quality),
+            ("target_kb", target_kb),
+            ("target_psnr", target_psnr),
             ("sigma", sigma),
             ("regularisation", regularisation),
             ("resolution", resolution),

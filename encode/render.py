@@ -54,18 +54,32 @@ _TERM_WEIGHTS = {"ptm": ptm_weights, "hsh": hsh_weights, "sh": sh_weights}
 def normalise_light(light) -> np.ndarray:
     """Return ``light`` as a unit float64 vector of shape (3,).
 
+    Any finite vector longer than 1e-9 is a direction, however long: it is scaled by its
+    largest component before its length is taken, so ``1e308`` components do not overflow.
+
+    Raises
+    ------
+    ValueError
+        Not 3 finite numbers, or the zero vector (length below 1e-9).
+
     Examples
     --------
     >>> normalise_light([0.5, 0.3, 0.8]).round(4).tolist()
     [0.5051, 0.303, 0.8081]
+    >>> normalise_light([1e308, 0.0, 1e308]).round(4).tolist()
+    [0.7071, 0.0, 0.7071]
     """
-    vector = np.asarray(light, dtype=np.float64)
+    try:
+        vector = np.asarray(light, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"light must be 3 finite numbers, got {light!r}") from None
     if vector.shape != (3,) or not np.all(np.isfinite(vector)):
         raise ValueError(f"light must be 3 finite numbers, got {light!r}")
-    norm = float(np.linalg.norm(vector))
-    if norm < 1e-9:
+    largest = float(np.max(np.abs(vector)))
+    if largest == 0 or largest * np.linalg.norm(vector / largest) < 1e-9:
         raise ValueError(f"light must not be the zero vector, got {light!r}")
-    return vector / norm
+    vector = vector / largest
+    return vector / np.linalg.norm(vector)
 
 
 def _pca_weights(info: BundleInfo, light: np.ndarray, rbf_kernel: str) -> np.ndarray:

@@ -8,7 +8,8 @@ samples form one column, which a matrix product takes as it is, with no transpos
 accessed with ``pread``/``pwrite``, never memory-mapped, so the stack's pages live in the OS page
 cache and do not count toward the process's resident memory. The file's blocks are reserved
 when it is created (``posix_fallocate``), so a full disk is an :class:`EncodeError` before any
-work and filling the file costs the kernel far less than filling a sparse one.
+work and filling the file costs the kernel far less than filling a sparse one. Images above the
+pixel limit (:func:`formats.images.check_pixels`) are refused before the file is made.
 
 Examples
 --------
@@ -35,6 +36,7 @@ import cv2
 import numpy as np
 
 from encode.errors import EncodeError
+from formats.images import check_pixels
 
 __all__ = ["PixelStack", "band_rows_for", "run_parallel"]
 
@@ -93,6 +95,9 @@ class PixelStack:
     def __init__(self, folder, *, count: int, height: int, width: int, band_rows: int) -> None:
         if min(count, height, width, band_rows) < 1:
             raise ValueError("count, height, width and band_rows must be positive")
+        # The images' headers were checked already; this guards any other caller, before the
+        # file is reserved (formats.images.check_pixels).
+        check_pixels(width, height, "pixel stack", error=EncodeError, what="images of")
         self.count, self.height, self.width = int(count), int(height), int(width)
         self.bands = [(r0, min(r0 + band_rows, height)) for r0 in range(0, height, band_rows)]
         self._dir = Path(tempfile.mkdtemp(prefix="rtiflow-stack-", dir=folder))

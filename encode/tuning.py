@@ -4,16 +4,27 @@ An RBF bundle renders a light by blending the per-light basis values with a norm
 of width sigma (relight C++/relight.js, reference §3.2.4). Sigma changes nothing at encode time,
 only how the viewer interpolates between capture lights, so it is chosen after the fit: each
 capture light j is predicted from the reconstructions at the other lights, with the kernel the
-viewer would use, and the sigma with the best mean PSNR over the lights wins. BILINEAR's
-resampling is chosen the same way, each light being predicted by the grid resampled from the
-others: the Gaussian prior's width σ and the Tikhonov weight k, and also whether the prior is
-relight's Gaussian one or a polynomial fit (blend β = 0 or 1; HSH of 4 or 9 terms, or PTM) and the
-weight μ of a grid-Laplacian smoothing of the correction (:mod:`encode.resample`). β = μ = 0 is
-relight's resampling. On the RealRTI items 3/7/10 the search gains 2 dB held-out PSNR on the mean
-(item 7: HSH prior, +5.9 dB; items 3 and 10: Gaussian prior with μ = 0.1, −0.05 and +0.1 dB);
-the PTM prior is there for stacks that are PTM-like (HSH cannot represent lx, ly exactly);
-intermediate blends (β = ½) score 0.4 dB more PSNR but lose up to 0.08 SSIM on item 10, so they
-are not scanned by default (benchmarks/results/encode_quality.md).
+viewer would use, and the sigma with the best mean PSNR over the lights wins.
+
+BILINEAR's resampling is chosen the same way, each light being predicted by the grid resampled
+from the others (:mod:`encode.resample`). The default prior is kriging
+(:func:`choose_kriging_prior`): its mean (none, HSH of 4 or 9 terms, or PTM), kernel length ℓ,
+nugget ν, and the Tikhonov and grid-smoothing weights k and μ of the correction, 96 candidates.
+Each left-out prior is a closed-form downdate of the full ``K⁻¹`` (:class:`_KrigingLoo`) and one
+batch of solves per (k, μ) serves every prior (:func:`_loo_operators`), so the search costs the
+same for any image size. On RealRTI items 3/7/10 (18 planes, every 6th light held out) the
+kriging prior at 12×12 scores 31.90 dB held-out PSNR on the mean (in-sample 35.20), against 30.19
+(33.40) for the former default, the Gaussian/polynomial search below at 8×8, and 30.77 for that
+search at 12×12; the held-out SSIM goes from 0.8842 to 0.8804, item 10 losing 0.016 for +0.8 dB
+(benchmarks/results/encode_quality.md).
+
+The former search (:func:`choose_bilinear_prior`, ``prior="gaussian"`` in
+:func:`encode.fit_bases.fit_method`) scans the Gaussian prior's width σ and k, whether the prior
+is relight's Gaussian one or a polynomial fit (blend β = 0 or 1; HSH of 4 or 9 terms, or PTM),
+and μ; β = μ = 0 is relight's resampling. Its best candidate never beats kriging's at 12×12, on
+the three RealRTI items or the SynthRTI Single and Multi sets (by 0.75 to 6.4 dB of LOO PSNR, the
+cross-validation table of benchmarks/results/encode_quality.md), so it is not in the default
+search; intermediate blends are not scanned by default.
 
 PTM, LPTM and HSH fits get a ridge weight on their non-constant terms, chosen by the exact
 closed-form leave-one-light-out of a linear smoother; 0 (relight's plain least squares) is one of
@@ -22,9 +33,8 @@ the candidates and wins on well-spread domes, while scattered hand-held lights g
 The two width searches scan multiples of a default width set by the light density: relight's
 0.125 for 100 lights, scaled with the typical light spacing, which goes as 1/√N:
 ``σ = 0.125·√(100/N)``.
-On the RealRTI stacks (40 and 60 fit lights) cross-validation picks 0.19–0.20 for RBF, within
-1.0–1.25× of this rule, where relight's fixed 0.125 loses 0.5–1 dB at held-out lights and
-RelightLab's ``0.125·100/N`` (0.31 for 40 lights) loses up to 2 dB
+On the RealRTI stacks (40 and 60 fit lights) cross-validation picks 0.19–0.22 for RBF, within
+0.95–1.35× of this rule, where relight's fixed 0.125 loses 1.1 dB at held-out lights
 (benchmarks/results/encode_quality.md).
 
 Examples
@@ -40,7 +50,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from encode.fit import ridge_inverse
-from encode.resample import POLYNOMIALS, PRIOR_CUTOFF, grid_laplacian, hsh_prior_matrix
+from encode.resample import (
+    KRIGING_MEAN_RIDGE,
+    KRIGING_MEANS,
+    POLYNOMIALS,
+    PRIOR_CUTOFF,
+    grid_laplacian,
+    hsh_prior_matrix,
+    kriging_kernel,
+    polynomial_terms,
+)
 from encode.weights import bilinear_weights, octahedral_directions, rbf_weights
 
 __all__ = [
@@ -49,13 +68,20 @@ __all__ = [
     "BLENDS",
     "POLYNOMIALS",
     "SMOOTHINGS",
+    "KRIGING_MEANS_SCANNED",
+    "KRIGING_LENGTHS",
+    "KRIGING_NOISES",
+    "KRIGING_REGULARISATIONS",
+    "KRIGING_SMOOTHINGS",
     "Tuning",
     "default_sigma",
     "loo_rbf_weights",
     "loo_bilinear_weights",
+    "loo_kriging_weights",
     "loo_psnr",
     "choose_rbf_sigma",
     "choose_bilinear_prior",
+    "choose_kriging_prior",
     "loo_ridge_weights",
     "choose_ridge",
 ]
@@ -74,6 +100,18 @@ REGULARISATIONS = (0.01, 0.03, 0.1, 0.3, 1.0)
 #: polynomials scanned are :data:`encode.resample.POLYNOMIALS`).
 BLENDS = (0.0, 1.0)
 SMOOTHINGS = (0.0, 0.1)
+#: The kriging prior's search (:func:`choose_kriging_prior`): its mean, kernel length ℓ and nugget
+#: ν, and the Tikhonov and grid-smoothing weights k and μ of the correction (96 candidates).
+#: The means are the former polynomial priors': no mean or HSH-4 wins on RealRTI items 3/7/10,
+#: HSH-9 on the rendered SynthRTI Single set (+2 dB LOO over HSH-4; without it the former
+#: Gaussian/polynomial prior would win there), PTM on stacks of PTM-like pixels (HSH cannot
+#: represent lx, ly exactly: on the low-rank stack of tests/encode/test_encode_encoder.py, 30 lights,
+#: 9 planes, the round-trip RMS error is 0.20 with it and 0.52 without).
+KRIGING_MEANS_SCANNED = ("none", "hsh4", "hsh9", "ptm")
+KRIGING_LENGTHS = (0.3, 0.45, 0.65, 0.9)
+KRIGING_NOISES = (0.1, 0.3, 1.0)
+KRIGING_REGULARISATIONS = (0.1, 1.0)
+KRIGING_SMOOTHINGS = (0.1,)
 #: Ridge weights scanned for PTM/LPTM/HSH (relative to the mean diagonal of AᵀA; 0 is relight's
 #: plain least squares).
 RIDGES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
@@ -207,6 +245,71 @@ def loo_bilinear_weights(
     return _loo_from_priors(bilinear_weights(ell, resolution), priors, regularisation, smoothing)
 
 
+class _KrigingLoo:
+    """The kriging prior refitted without each light, in closed form, for one (ℓ, ν, mean).
+
+    With ``C = K⁻¹`` for all N lights, the inverse of ``K`` without light j, embedded with a zero
+    row and column j, is the Schur downdate ``Qⱼ = C − C[:, j]·C[j, :]/C[j, j]``; so the prior
+    over the other lights is ``B₋ⱼ = K_XL·Qⱼ`` (no mean), or with the mean terms ``H``,
+    ``B₋ⱼ = H_X·Sⱼ + K_XL·Qⱼ·(I − H·Sⱼ)``, ``Sⱼ = (HᵀQⱼH + εI)⁻¹HᵀQⱼ``, where ``HᵀQⱼH`` and
+    ``HᵀQⱼ`` are rank-one downdates of ``HᵀCH`` and ``HᵀC``. Only ``u[j]·B₋ⱼ`` is needed
+    (:func:`_loo_operators`), so nothing of size N × G × N is formed: one N × N inverse and
+    O(N²·(G + T²)) work per candidate, whatever the image size.
+    """
+
+    def __init__(self, lights: np.ndarray, nodes: np.ndarray, length: float, noise: float, mean: str):
+        n = lights.shape[0]
+        c = np.linalg.inv(kriging_kernel(lights, lights, length) + noise * np.eye(n))
+        self.c = 0.5 * (c + c.T)
+        self.d = np.diag(self.c).copy()
+        self.cross = kriging_kernel(nodes, lights, length)  # K_XL (G, N)
+        self.mean = mean
+        if mean != "none":
+            self.h = polynomial_terms(lights, mean)  # (N, T)
+            self.h_nodes = polynomial_terms(nodes, mean)  # (G, T)
+            self.r = self.c @ self.h  # C·H (N, T); row j is Hᵀ·C[:, j]
+            t = self.h.shape[1]
+            gram = self.h.T @ self.r  # HᵀCH
+            self.gram = gram[None] - np.einsum("jt,js->jts", self.r, self.r) / self.d[:, None, None]
+            self.gram += KRIGING_MEAN_RIDGE * np.eye(t)
+
+    def rows(self, u: np.ndarray) -> np.ndarray:
+        """Return (N, N): row j is ``u[j]·B₋ⱼ`` (column j zero)."""
+        v = u @ self.cross  # (N, N): u[j]·K_XL
+        vc = v @ self.c
+        w = vc - (np.diag(vc) / self.d)[:, None] * self.c  # u[j]·K_XL·Qⱼ
+        if self.mean != "none":
+            p = u @ self.h_nodes  # (N, T): u[j]·H_X
+            z = np.linalg.solve(self.gram, (p - w @ self.h)[:, :, None])[..., 0]  # Gⱼ⁻¹(p − w·H)
+            # + zⱼᵀ·HᵀQⱼ = R·zⱼ − (zⱼ·R[j])/C[j, j]·C[j, :]
+            w = w + z @ self.r.T - (np.einsum("jt,jt->j", z, self.r) / self.d)[:, None] * self.c
+        np.fill_diagonal(w, 0.0)  # zero in exact arithmetic: light j takes no part in B₋ⱼ
+        return w
+
+
+def loo_kriging_weights(
+    lights,
+    resolution: int,
+    *,
+    length: float,
+    noise: float,
+    mean: str = "none",
+    regularisation: float,
+    smoothing: float = 0.0,
+) -> np.ndarray:
+    """Return (N, N) weights predicting each light from the grid resampled from the others (kriging prior).
+
+    Row j is ``a(l_j)ᵀ·M₋ⱼ``, ``M₋ⱼ`` the resampling matrix with the kriging prior
+    (:func:`encode.resample.kriging_prior`) built without light j; computed in closed form for
+    every j at once (:class:`_KrigingLoo`, :func:`_loo_operators`), equal to refitting.
+    """
+    ell = np.asarray(lights, dtype=np.float64)
+    forward = bilinear_weights(ell, resolution)
+    u, r = _loo_operators(forward, float(regularisation), float(smoothing))
+    loo = _KrigingLoo(ell, octahedral_directions(resolution), float(length), float(noise), str(mean))
+    return loo.rows(u) + r
+
+
 def _flat(values) -> np.ndarray:
     x = np.asarray(values, dtype=np.float32)
     if x.ndim != 3 or x.shape[2] != 3:
@@ -335,6 +438,82 @@ def choose_bilinear_prior(
                         if blend > 0:
                             w += blend * up_hsh[t]
                         rows.append((s, float(k), blend, t, float(mu), loo_psnr(w, x, x)))
+    best = max(rows, key=lambda c: c[-1])
+    return Tuning(tuple(best[:-1]), best[-1], candidates=rows)
+
+
+def choose_kriging_prior(
+    samples,
+    lights,
+    resolution: int,
+    *,
+    means=KRIGING_MEANS_SCANNED,
+    lengths=KRIGING_LENGTHS,
+    noises=KRIGING_NOISES,
+    regularisations=KRIGING_REGULARISATIONS,
+    smoothings=KRIGING_SMOOTHINGS,
+    max_pixels: int = 8192,
+) -> Tuning:
+    """Cross-validate BILINEAR's kriging prior (mean, ℓ, ν) and its correction (k, μ).
+
+    Every combination is scored by the mean leave-one-light-out PSNR on ``max_pixels`` evenly
+    spaced sample pixels (:func:`loo_psnr`), the left-out prior in closed form
+    (:func:`loo_kriging_weights`): the search costs the same for any image size.
+
+    Parameters
+    ----------
+    samples : array_like of shape (S, N, 3)
+        Sample pixels at the N fit lights, 0..255.
+    lights : array_like of shape (N, 3)
+    resolution : int
+    means, lengths, noises, regularisations, smoothings : sequences, optional
+        The values scanned (defaults :data:`KRIGING_MEANS_SCANNED`, ...).
+    max_pixels : int, optional
+
+    Returns
+    -------
+    Tuning
+        ``value == (mean, length, noise, regularisation, smoothing)``; ``candidates`` rows are
+        the value followed by its PSNR.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from encode.weights import hsh_weights, octahedral_directions
+    >>> ell = octahedral_directions(7); ell = ell[ell[:, 2] > 0.3]
+    >>> x = np.repeat((100 + 40 * hsh_weights(ell, 4) @ [1.0, 0.5, 0.8, -0.3])[None, :, None], 3, axis=2)
+    >>> t = choose_kriging_prior(x, ell, 8, means=("none", "hsh4"), lengths=(0.45,), noises=(0.1,),
+    ...                          regularisations=(0.1,))
+    >>> [c[0] for c in t.candidates], t.value[0]         # an HSH-4 response: the HSH-4 mean wins
+    (['none', 'hsh4'], 'hsh4')
+    """
+    means, lengths, noises = [str(m) for m in means], [float(v) for v in lengths], [float(v) for v in noises]
+    regularisations, smoothings = [float(v) for v in regularisations], [float(v) for v in smoothings]
+    for name, values, ok, rule in (
+        ("means", means, lambda m: m in KRIGING_MEANS, f"in {', '.join(KRIGING_MEANS)}"),
+        ("lengths", lengths, lambda v: np.isfinite(v) and v > 0, "positive"),
+        ("noises", noises, lambda v: np.isfinite(v) and v >= 0, ">= 0"),
+        ("regularisations", regularisations, lambda v: np.isfinite(v) and v > 0, "positive"),
+        ("smoothings", smoothings, lambda v: np.isfinite(v) and v >= 0, ">= 0"),
+    ):
+        if not values or not all(ok(v) for v in values):
+            raise ValueError(f"{name} must be a non-empty sequence of values {rule}, got {values!r}")
+    x = _flat(_subsample(samples, max_pixels))
+    ell = np.asarray(lights, dtype=np.float64)
+    forward = bilinear_weights(ell, resolution)
+    nodes = octahedral_directions(resolution)
+    priors = {
+        (m, le, nu): _KrigingLoo(ell, nodes, le, nu, m)
+        for m in means
+        for le in lengths
+        for nu in noises
+    }
+    rows = []
+    for k in regularisations:
+        for mu in smoothings:
+            u, r = _loo_operators(forward, k, mu)
+            for (m, le, nu), loo in priors.items():
+                rows.append((m, le, nu, k, mu, loo_psnr(loo.rows(u) + r, x, x)))
     best = max(rows, key=lambda c: c[-1])
     return Tuning(tuple(best[:-1]), best[-1], candidates=rows)
 

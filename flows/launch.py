@@ -71,7 +71,10 @@ def add_settings_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--profile", metavar="PROFILE.json", help="dome profile (with --lights profile)")
     group.add_argument("--method", default=EncodeOptions.method, choices=METHODS, help="encoder")
     group.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
-    group.add_argument("--quality", type=int, default=EncodeOptions.quality, help="JPEG quality of the planes")
+    group.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
+                       help="JPEG quality of every plane image (default: one per plane, chosen by rate control)")
+    group.add_argument("--target-kb", type=float, default=EncodeOptions.target_kb, metavar="KB",
+                       help="size of the bundle in kilobytes, instead of --quality")
     group.add_argument("--holdout", type=int, default=0,
                        help="hold every k-th light out of the fit, to measure unseen lights (0: none)")
 
@@ -81,7 +84,7 @@ def add_settings_options(parser: argparse.ArgumentParser) -> None:
 #: :class:`encode.options.EncodeOptions` checks under that name.
 SETTINGS_FLAGS = {"lights": "--lights", "profile": "--profile", "method": "--method",
                   "planes": "--planes", "ycc_planes": "--planes", "quality": "--quality",
-                  "holdout": "--holdout"}
+                  "target_kb": "--target-kb", "holdout": "--holdout"}
 
 
 def settings_from(args: argparse.Namespace, **overrides):
@@ -99,7 +102,8 @@ def settings_from(args: argparse.Namespace, **overrides):
     from flows.settings import PipelineSettings
 
     values = {"lights": args.lights, "profile": args.profile, "method": args.method,
-              "planes": args.planes, "quality": args.quality, "holdout": args.holdout or None}
+              "planes": args.planes, "quality": args.quality, "target_kb": args.target_kb,
+              "holdout": args.holdout or None}
     values.update(overrides)
     if values["lights"] == "profile" and not values["profile"]:
         raise OptionError("--profile", "--lights profile needs the dome profile that gives the lights")

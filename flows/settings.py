@@ -21,7 +21,6 @@ Value error, lights='profile' needs a profile path
 
 from __future__ import annotations
 
-import re
 import time
 from typing import Literal
 
@@ -41,14 +40,16 @@ def new_session_id(prefix: str = "") -> str:
 def check_session_id(text: str) -> str:
     """Return ``text`` if it can name a session folder (and a site object), else raise ValueError.
 
+    The rule is the session folder's own (:func:`dome.session.check_session_id`).
+
     Examples
     --------
     >>> check_session_id("coin-17")
     'coin-17'
     """
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", str(text)):
-        raise ValueError(f"session id must be letters, digits, '.', '_' or '-' (at most 100), got {text!r}")
-    return text
+    from dome.session import check_session_id as session_rule
+
+    return session_rule(text)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -59,13 +60,13 @@ def parse_size(text: str) -> tuple[int, int]:
     >>> parse_size("1024x768")
     (1024, 768)
     """
+    from dome.camera import check_simulated_size
+
     try:
         width, height = (int(v) for v in str(text).lower().split("x"))
     except ValueError:
         raise ValueError(f"size must look like 1024x768, got {text!r}") from None
-    if not (16 <= width <= 20000 and 16 <= height <= 20000):
-        raise ValueError(f"size must be between 16x16 and 20000x20000, got {text!r}")
-    return width, height
+    return check_simulated_size((width, height))
 
 
 class CaptureSpec(BaseModel):
@@ -122,9 +123,9 @@ class CaptureSpec(BaseModel):
             missing = [n for n in ("port", "hot_folder", "profile") if not getattr(self, n)]
             if missing:
                 raise ValueError(f"a capture on a real dome needs {', '.join(missing)}")
-        width, height = self.size
-        if not (16 <= width <= 20000 and 16 <= height <= 20000):
-            raise ValueError(f"size must be between 16x16 and 20000x20000, got {self.size}")
+        from dome.camera import check_simulated_size
+
+        check_simulated_size(tuple(self.size))
         return self
 
 
@@ -143,14 +144,16 @@ class PipelineSettings(BaseModel):
         Encoder: ptm, lptm, hsh, rbf, bilinear or ycc.
     planes : int, optional
         Coefficient planes (default: the encoder's for the method).
-    quality : int
-        JPEG quality of the planes.
+    quality : int, optional
+        JPEG quality of every plane image (default: chosen per plane by the rate control).
+    target_kb : float, optional
+        Size of the bundle in kilobytes, instead of a quality.
     holdout : int, optional
         Hold out every k-th light from the fit, to measure quality at unseen lights.
     develop_workers, encode_workers : int
         Threads of the development and of the encoder inside one task.
 
-    The encoding fields (method, planes, quality, holdout, encode_workers) take their defaults
+    The encoding fields (method, planes, quality, target_kb, holdout, encode_workers) take their defaults
     from :class:`encode.options.EncodeOptions`, which also checks them.
     title : str, optional
         Title of the published page (default: the session's object name or id).
@@ -166,7 +169,8 @@ class PipelineSettings(BaseModel):
     method: Literal[METHODS] = EncodeOptions.method
     planes: int | None = EncodeOptions.planes
     # the encoding fields are checked by EncodeOptions (the model check below): one rule each
-    quality: int = EncodeOptions.quality
+    quality: int | None = EncodeOptions.quality
+    target_kb: float | None = EncodeOptions.target_kb
     holdout: int | None = EncodeOptions.holdout
     develop_workers: int = Field(2, ge=1)
     encode_workers: int = EncodeOptions.workers
@@ -183,7 +187,7 @@ class PipelineSettings(BaseModel):
     def encode_options(self) -> EncodeOptions:
         """The options of :func:`encode.encoder.encode_folder_to`, the others at their defaults."""
         return EncodeOptions(method=self.method, planes=self.planes, quality=self.quality,
-                             holdout=self.holdout, workers=self.encode_workers)
+                             target_kb=self.target_kb, holdout=self.holdout, workers=self.encode_workers)
 
     def fingerprint_fields(self) -> dict:
         """The settings that change what is published (worker counts do not)."""

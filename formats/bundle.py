@@ -20,8 +20,16 @@ import numpy as np
 __all__ = [
     "TYPES",
     "PCA_TYPES",
+    "COLORPROFILES",
     "QUALITY_RANGE",
     "MIN_RESOLUTION",
+    "MAX_RESOLUTION",
+    "MAX_SIDE",
+    "MAX_PLANES",
+    "MAX_COEFFICIENT",
+    "RANGE_LIMITS",
+    "MAX_LIGHT",
+    "MAX_PIXEL_SIZE_MM",
     "BundleInfo",
     "Bundle",
     "jpeg_count",
@@ -40,10 +48,39 @@ TYPES = {
 }
 PCA_TYPES = ("rbf", "bilinear")
 
-#: The limits of the other fields: JPEG quality of the planes, and the side of the octahedral
-#: grid of a bilinear bundle.
+#: ``colorprofile`` values: display-referred sRGB planes, linear ``RGB`` (relight-cli's
+#: default), Display ``P3`` (RelightLab) — the three relight's writer emits.
+COLORPROFILES = ("sRGB", "RGB", "P3")
+
+#: The limits of every number a bundle holds, checked by :func:`check_info` (and so by every
+#: reader of ``info.json``: relight, evaluate, publish, the encoder's own read-back).
+#:
+#: - ``QUALITY_RANGE``: JPEG quality of the planes.
+#: - ``MIN_RESOLUTION``, ``MAX_RESOLUTION``: the side of a bilinear bundle's octahedral grid
+#:   (relight takes 3..20; 64 is 4096 basis nodes).
+#: - ``MAX_SIDE``: width and height, the largest side a JPEG plane can have. Their product is
+#:   also held to :func:`formats.images.max_pixels` when ``info.json`` is read.
+#: - ``MAX_PLANES``: coefficient planes (relight's tools write at most 27, rtiflow 36).
+#: - ``MAX_COEFFICIENT``: how far, in 0..255 units, a decoded coefficient may reach:
+#:   ``(q − 255·bias)·scale`` for q = 0 and 255 (the plane's ``lo`` and ``hi``) must stay
+#:   within ±1e6, 4000 times full white. Real planes span a few thousand at most; past this a
+#:   render overflows or is all black. ``scale`` and ``bias`` are not bounded one by one: a
+#:   near-constant plane has a tiny scale and a huge bias (``lo/(hi − lo)``), and is fine.
+#: - ``RANGE_LIMITS``: ``range``, the PCA basis multipliers ``127/max|e|`` of unit vectors,
+#:   so 127 and up in relight's writer (rtiflow writes 1 for an all-zero vector); below 1 the
+#:   basis would decode to entries no unit vector has.
+#: - ``MAX_LIGHT``: the largest light coordinate (unit directions, or positions in image
+#:   widths or mm for 3D lights); every light must also be non-zero.
+#: - ``MAX_PIXEL_SIZE_MM``: ``pixelSizeInMM``, millimetres per pixel (0 or absent: unknown).
 QUALITY_RANGE = (1, 100)
 MIN_RESOLUTION = 2
+MAX_RESOLUTION = 64
+MAX_SIDE = 65535
+MAX_PLANES = 60
+MAX_COEFFICIENT = 1e6
+RANGE_LIMITS = (1.0, 1e6)
+MAX_LIGHT = 1e6
+MAX_PIXEL_SIZE_MM = 1000.0
 
 
 def jpeg_count(nplanes: int) -> int:
@@ -144,8 +181,85 @@ class Bundle:
     planes: np.ndarray
 
 
-def check_info(info: BundleInfo) -> None:
-    """Raise ValueError naming the first inconsistent field of ``info``.
+def _is_integer(value) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, (int, np.integer)):
+        return True
+    return isinstance(value, (float, np.floating)) and math.isfinite(value) and value == int(value)
+
+
+def _show(value) -> str:
+    """A number as a message shows it: short, even when it has 300 digits."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and abs(int(value)) >= 10**15:
+        return f"{float(value):.6g}"
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.6g}"
+    return repr(value)
+
+
+def _check_integer(name: str, value, low: int, high: int, why: str = "") -> None:
+    if not _is_integer(value) or value < 1 <= low:
+        raise ValueError(f"{name} must be a positive integer, got {_show(value)}")
+    if not low <= value <= high:
+        raise ValueError(f"{name} must be an integer from {low} to {high}{why}, got {_show(value)}")
+
+
+def _numbers(name: str, values, count: int, *, what: str = "materials") -> np.ndarray:
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{what} {name} must be a list of numbers") from None
+    if array.shape != (count,):
+        raise ValueError(f"{what} {name} must have {count} entries, got {array.size}")
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        raise ValueError(f"materials[0].{name}[{bad[0]}] must be a finite number, got {_show(array[bad[0]])}")
+    return array
+
+
+def _check_planes(scale: np.ndarray, bias: np.ndarray) -> None:
+    zero = np.flatnonzero(scale == 0)
+    if zero.size:
+        raise ValueError(f"materials[0].scale[{zero[0]}] must not be 0 (every plane has a range)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo = -255.0 * bias * scale + 0.0  # + 0.0: no "-0" in a message
+        hi = 255.0 * (1.0 - bias) * scale + 0.0
+    reach = np.fmax(np.abs(lo), np.abs(hi))
+    bad = np.flatnonzero(~(reach <= MAX_COEFFICIENT))
+    if bad.size:
+        p = bad[0]
+        raise ValueError(
+            f"materials[0].scale[{p}] = {_show(scale[p])} with bias[{p}] = {_show(bias[p])} decodes plane {p} "
+            f"to {_show(lo[p])}..{_show(hi[p])}, beyond the ±{MAX_COEFFICIENT:g} a coefficient may reach "
+            "(0..255 units)"
+        )
+
+
+def _check_lights(lights) -> np.ndarray:
+    try:
+        array = np.asarray(lights, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError("lights must be a list of numbers") from None
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"lights must be finite with shape (N, 3), got shape {array.shape}")
+    flat = array.ravel()
+    bad = np.flatnonzero(~(np.abs(flat) <= MAX_LIGHT))
+    if bad.size:
+        raise ValueError(f"lights[{bad[0]}] must be a finite number within ±{MAX_LIGHT:g}, got {_show(flat[bad[0]])}")
+    zero = np.flatnonzero(~np.any(array != 0, axis=1))
+    if zero.size:
+        i = zero[0]
+        raise ValueError(f"lights[{3 * i}..{3 * i + 2}] (light {i}) is the zero vector: a light has a direction")
+    return array
+
+
+def check_info(info: BundleInfo, *, basis: bool = True) -> None:
+    """Raise ValueError naming the first inconsistent or out-of-range field of ``info``.
+
+    The messages name the field as ``info.json`` spells it (``materials[0].scale[3]``); the
+    limits are this module's constants. ``basis=False`` leaves out the PCA basis array (a
+    reader checks the rest before it reads the basis, whose size the rest decides).
 
     Examples
     --------
@@ -155,66 +269,77 @@ def check_info(info: BundleInfo) -> None:
     Traceback (most recent call last):
     ...
     ValueError: hsh/rgb needs 12 or 27 planes, got 18
+    >>> info.nplanes, info.scale, info.bias = 27, np.ones(27), np.zeros(27)
+    >>> info.scale[3] = 1e308
+    >>> check_info(info)
+    Traceback (most recent call last):
+    ...
+    ValueError: materials[0].scale[3] = 1e+308 with bias[3] = 0 decodes plane 3 to 0..inf, beyond the ±1e+06 a coefficient may reach (0..255 units)
     """
-    if info.type not in TYPES:
+    if not isinstance(info.type, str) or info.type not in TYPES:
         raise ValueError(f"unknown type {info.type!r} (expected one of {', '.join(TYPES)})")
     spaces = TYPES[info.type]
-    if info.colorspace not in spaces:
+    if not isinstance(info.colorspace, str) or info.colorspace not in spaces:
         raise ValueError(
             f"colorspace {info.colorspace!r} is not valid for type {info.type!r} "
             f"(expected one of {', '.join(spaces)})"
         )
-    for name in ("width", "height", "nplanes"):
-        value = getattr(info, name)
-        if isinstance(value, bool) or int(value) != value or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    for name in ("width", "height"):
+        _check_integer(name, getattr(info, name), 1, MAX_SIDE, " (the largest side of a JPEG plane)")
+    _check_integer("nplanes", info.nplanes, 1, MAX_PLANES)
     counts = spaces[info.colorspace]
     if counts is not None and info.nplanes not in counts:
         raise ValueError(
             f"{info.type}/{info.colorspace} needs {' or '.join(map(str, counts))} planes, "
             f"got {info.nplanes}"
         )
-    for name in ("scale", "bias"):
-        array = np.asarray(getattr(info, name), dtype=np.float64)
-        if array.shape != (info.nplanes,):
-            raise ValueError(f"materials {name} must have {info.nplanes} entries, got {array.size}")
-        if not np.all(np.isfinite(array)):
-            raise ValueError(f"materials {name} must be finite")
-    lights = np.asarray(info.lights, dtype=np.float64)
-    if lights.ndim != 2 or lights.shape[1] != 3 or not np.all(np.isfinite(lights)):
-        raise ValueError(f"lights must be finite with shape (N, 3), got shape {lights.shape}")
+    scale = _numbers("scale", info.scale, info.nplanes)
+    bias = _numbers("bias", info.bias, info.nplanes)
+    _check_planes(scale, bias)
+    lights = _check_lights(info.lights)
     if info.colorspace == "mycc":
         ycc = info.yccplanes
-        if ycc is None or len(ycc) != 3 or ycc[1] != ycc[2] or min(ycc) < 0:
+        if (ycc is None or len(ycc) != 3 or not all(_is_integer(v) for v in ycc) or ycc[1] != ycc[2]
+                or min(ycc) < 0):
             raise ValueError(f"yccplanes must be [ny, nc, nc], got {ycc!r}")
         if sum(ycc) != info.nplanes or ycc[0] < ycc[1]:
             raise ValueError(f"yccplanes {list(ycc)} must sum to nplanes {info.nplanes} with ny >= nc")
     if info.type == "bilinear":
         res = info.resolution
-        if res is None or isinstance(res, bool) or int(res) != res or res < MIN_RESOLUTION:
-            raise ValueError(f"bilinear needs an integer resolution >= {MIN_RESOLUTION}, got {res!r}")
+        if res is None or not _is_integer(res) or not MIN_RESOLUTION <= res <= MAX_RESOLUTION:
+            raise ValueError(f"bilinear needs an integer resolution from {MIN_RESOLUTION} to {MAX_RESOLUTION}, "
+                             f"got {_show(res)}")
     if info.type == "rbf":
         if lights.shape[0] == 0:
             raise ValueError("rbf needs the lights")
-        if info.sigma is not None and not (math.isfinite(info.sigma) and info.sigma > 0):
-            raise ValueError(f"sigma must be a positive number, got {info.sigma!r}")
+        sigma = info.sigma
+        if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.number))
+                                  or not (math.isfinite(sigma) and sigma > 0)):
+            raise ValueError(f"sigma must be a positive number, got {_show(sigma)}")
     if info.type in PCA_TYPES:
-        rng = None if info.range is None else np.asarray(info.range, dtype=np.float64)
-        if rng is None or rng.shape != (info.nplanes,):
-            size = "none" if rng is None else rng.size
-            raise ValueError(f"materials range must have {info.nplanes} entries, got {size}")
-        if not np.all(np.isfinite(rng)) or np.any(rng == 0):
-            raise ValueError("materials range must be finite and non-zero")
+        if info.range is None:
+            raise ValueError(f"materials range must have {info.nplanes} entries, got none")
+        rng = _numbers("range", info.range, info.nplanes)
+        low, high = RANGE_LIMITS
+        bad = np.flatnonzero(~((rng >= low) & (rng <= high)))
+        if bad.size:
+            raise ValueError(f"materials[0].range[{bad[0]}] must be a number from {low:g} to {high:g} "
+                             f"(127/max|e| of a unit basis vector), got {_show(rng[bad[0]])}")
         expected = (info.nplanes + 1, info.ndim, 3)
-        basis = None if info.basis is None else np.asarray(info.basis)
-        if basis is None or basis.shape != expected or basis.dtype != np.uint8:
-            got = "none" if basis is None else f"{basis.dtype} {basis.shape}"
+        array = None if info.basis is None else np.asarray(info.basis)
+        if basis and (array is None or array.shape != expected or array.dtype != np.uint8):
+            got = "none" if array is None else f"{array.dtype} {array.shape}"
             raise ValueError(f"basis must be uint8 of shape {expected}, got {got}")
     low, high = QUALITY_RANGE
-    if isinstance(info.quality, bool) or int(info.quality) != info.quality or not low <= info.quality <= high:
-        raise ValueError(f"quality must be an integer in {low}..{high}, got {info.quality!r}")
-    if not isinstance(info.colorprofile, str):
-        raise ValueError(f"colorprofile must be a string, got {info.colorprofile!r}")
+    if not _is_integer(info.quality) or not low <= info.quality <= high:
+        raise ValueError(f"quality must be an integer in {low}..{high}, got {_show(info.quality)}")
+    if info.colorprofile not in COLORPROFILES:
+        raise ValueError(f"colorprofile must be one of {', '.join(COLORPROFILES)}, got {info.colorprofile!r}")
+    size = info.pixel_size_mm
+    if size is not None and (isinstance(size, bool) or not isinstance(size, (int, float, np.number))
+                             or not 0 < size <= MAX_PIXEL_SIZE_MM):
+        raise ValueError(f"pixelSizeInMM must be a positive number of millimetres per pixel up to "
+                         f"{MAX_PIXEL_SIZE_MM:g}, got {_show(size)}")
 
 
 def check_planes(bundle: Bundle) -> None:

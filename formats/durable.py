@@ -34,6 +34,7 @@ FileExistsError: ...a.txt already exists: it is never overwritten
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import secrets
@@ -170,6 +171,8 @@ def staged_folder(target, *, overwrite: bool = False) -> Iterator[Path]:
     ------
     FileExistsError
         ``target`` exists and ``overwrite`` is false (checked before and after the block).
+    NotADirectoryError
+        ``target`` is a file (or a link): a folder never replaces one.
 
     Examples
     --------
@@ -184,6 +187,8 @@ def staged_folder(target, *, overwrite: bool = False) -> Iterator[Path]:
     target = Path(target)
     if target.exists() and not overwrite:
         raise FileExistsError(f"{target} already exists")
+    if (target.exists() or target.is_symlink()) and not target.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "is a file, not a folder: it is not replaced", str(target))
     temp = temporary_name(target)
     temp.mkdir()
     try:

@@ -12,7 +12,7 @@ Examples
 
 from __future__ import annotations
 
-__all__ = ["FormatError", "JsonFileError", "ImageFileError", "LpFormatError", "BundleFormatError"]
+__all__ = ["FormatError", "JsonFileError", "ImageFileError", "LpFormatError", "BundleFormatError", "OverlapError"]
 
 
 class FormatError(ValueError):
@@ -33,3 +33,7 @@ class LpFormatError(FormatError):
 
 class BundleFormatError(FormatError):
     """A relight bundle whose ``info.json`` breaks the bundle format."""
+
+
+class OverlapError(FormatError):
+    """An output path that would replace, delete or overwrite one of the command's inputs."""

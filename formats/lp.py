@@ -127,6 +127,35 @@ def parse_lp(text: str, *, source: str = "<lp>") -> LightFile:
     return LightFile(tuple(names), np.asarray(vectors, dtype=np.float64))
 
 
+def horizon_warning(lights: LightFile, *, source: str = "<lp>") -> str | None:
+    """Check the lights against the object's plane: a warning line, or an error when all are below.
+
+    A dome lights the object from above (z > 0, the camera's side). A light a little below the
+    horizon can be a calibration's noise at a grazing LED, and is fitted as given, with a
+    warning; when no light is above, the axes are swapped or z is flipped, and nothing sensible
+    can be fitted.
+
+    Raises
+    ------
+    LpFormatError
+        Every light has z <= 0.
+
+    Examples
+    --------
+    >>> lights = LightFile(("a.jpg", "b.jpg"), np.array([[0.0, 0.6, 0.8], [1.0, 0.0, -0.1]]))
+    >>> horizon_warning(lights, source="dirs.lp")
+    'dirs.lp: 1 of 2 lights below the horizon (z < 0): b.jpg; fitted as given'
+    """
+    below = [name for name, z in zip(lights.names, lights.vectors[:, 2]) if z < 0]
+    if np.all(lights.vectors[:, 2] <= 0):
+        raise LpFormatError(f"{source}: no light is above the horizon (every z <= 0): "
+                            "is z flipped, or are the axes swapped?")
+    if not below:
+        return None
+    shown = ", ".join(below[:3]) + (", ..." if len(below) > 3 else "")
+    return f"{source}: {len(below)} of {len(lights)} lights below the horizon (z < 0): {shown}; fitted as given"
+
+
 def read_lp(path: str | os.PathLike) -> LightFile:
     """Read an ``.lp`` file; see :func:`parse_lp` for the accepted forms and the errors."""
     path = Path(path)

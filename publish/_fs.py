@@ -15,10 +15,11 @@ from publish.errors import SiteError
 def locked(path: Path) -> Iterator[None]:
     """Hold an exclusive ``flock`` on ``path`` (created if needed) while the block runs.
 
-    The kernel drops the lock when the holder dies, even by ``kill -9``.
+    The kernel drops the lock when the holder dies, even by ``kill -9``. A link in the lock's
+    place is not followed (``O_NOFOLLOW``): publish never creates or opens a file outside the site.
     """
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o644)
     except OSError as exc:
         raise SiteError(f"{path}: cannot create the lock file: {exc}") from exc
     try:

@@ -26,6 +26,7 @@ import numpy as np
 from PIL import Image
 
 from publish.bundle import BundleSummary
+from publish.bundlefiles import open_file
 
 __all__ = ["light_weights", "relight", "render_preview", "THUMBNAIL_LIGHT"]
 
@@ -162,11 +163,13 @@ def _fit(width: int, height: int, max_side: int) -> tuple[int, int]:
 
 
 def _read_reduced(summary: BundleSummary, name: str, size: tuple[int, int]) -> np.ndarray:
-    path = summary.folder / name
+    rel = name
     if name.endswith(".dzi"):
         # Level 0 of a onetile pyramid is one tile holding the whole image.
-        path = summary.folder / f"{name[:-4]}_files" / "0" / "0_0.jpg"
-    with Image.open(path) as image:
+        fmt = summary.dzi["format"] if summary.dzi else "jpg"
+        rel = f"{name[:-4]}_files/0/0_0.{fmt}"
+    # Opened as check_bundle opened it: a regular file of the bundle, no link followed.
+    with open_file(summary.folder, rel, what="plane image") as handle, Image.open(handle) as image:
         image.draft("RGB", (size[0], size[1]))
         image = image.convert("RGB")
         return np.asarray(image.resize(size, Image.Resampling.BOX))

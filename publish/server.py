@@ -7,12 +7,18 @@ thread and yields its base URL. It serves only files inside the site folder:
   starting with ``.``, such as publish's temporary folders) are refused;
 - the path is resolved with symlinks followed and must stay inside the site folder, so the
   per-object symlinks publish maintains work while a symlink pointing outside is refused;
+- a path longer than 4096 characters gets ``414``; a file-system error while resolving, ``404``;
 - folders answer with their ``index.html`` (a folder URL without its trailing slash is
   redirected), never with a listing.
 
 ``GET`` and ``HEAD`` are answered with the right ``Content-Type``, ``Accept-Ranges: bytes`` and
-single-range requests (``206`` with ``Content-Range``; ``416`` with ``Content-Range: bytes */size``
-when unsatisfiable; a multi-range request gets the whole file, as RFC 9110 allows).
+single-range requests (``206`` with ``Content-Range``). A ``bytes`` range that cannot be served
+— unsatisfiable, malformed (``bytes=9-3``, ``bytes=x``, ``bytes=``), or with a position beyond
+any file offset (more than 2**63 − 1, such as thousands of digits) — gets ``416`` with
+``Content-Range: bytes */size`` (RFC 9110 §14.2 and §15.5.17 let a server reject an invalid
+ranges-specifier, a sign of a broken client or an attack). A well-formed multi-range request gets
+the whole file, and a range unit other than ``bytes`` is ignored, as RFC 9110 requires. Files
+are opened without following a last link and only when regular (a FIFO never blocks a thread).
 
 Examples
 --------
@@ -35,6 +41,7 @@ import logging
 import os
 import re
 import threading
+from stat import S_ISREG
 import urllib.parse
 from collections.abc import Iterator
 from pathlib import Path
@@ -68,7 +75,12 @@ CONTENT_TYPES = {
     ".bin": "application/octet-stream",
 }
 
-_RANGE = re.compile(r"^\s*bytes\s*=\s*(\d*)\s*-\s*(\d*)\s*$", re.IGNORECASE)
+_SPEC = re.compile(r"([0-9]*)[ \t]*-[ \t]*([0-9]*)")
+_UNIT = re.compile(r"[!#$%&'*+.^_`|~0-9A-Za-z-]+")
+#: The longest decoded URL path served (Linux's PATH_MAX): longer ones get 414.
+MAX_PATH_CHARS = 4096
+#: The largest byte position a range may name: the largest file offset (off_t) there is.
+MAX_POSITION = 2**63 - 1
 _CHUNK = 1 << 16
 
 
@@ -83,17 +95,27 @@ def content_type(path) -> str:
     return CONTENT_TYPES.get(Path(str(path)).suffix.lower(), "application/octet-stream")
 
 
+def _position(digits: str) -> int | None:
+    """The number ``digits`` stands for, or None when it exceeds :data:`MAX_POSITION`."""
+    digits = digits.lstrip("0") or "0"
+    if len(digits) > len(str(MAX_POSITION)) or int(digits) > MAX_POSITION:
+        return None
+    return int(digits)
+
+
 def parse_range(header: str | None, size: int):
-    """Interpret a ``Range`` header for a file of ``size`` bytes.
+    """Interpret a ``Range`` header for a file of ``size`` bytes (RFC 9110 §14.1–14.2).
 
     Returns
     -------
     None
-        Serve the whole file (no header, a header we ignore such as multi-range or bad syntax).
+        Serve the whole file: no header, a range unit other than ``bytes`` (which RFC 9110 says
+        to ignore), or a well-formed multi-range request (serving all of it is allowed).
     (start, end)
         Inclusive byte range to send with ``206``.
     "unsatisfiable"
-        Answer ``416``.
+        Answer ``416`` with ``Content-Range: bytes */size``: no byte of the file in the range, a
+        malformed ``bytes`` ranges-specifier, or a position beyond any file offset.
 
     Examples
     --------
@@ -101,27 +123,44 @@ def parse_range(header: str | None, size: int):
     ((0, 9), (90, 99), (95, 99))
     >>> parse_range("bytes=100-", 100), parse_range("bytes=0-1,5-6", 100), parse_range(None, 100)
     ('unsatisfiable', None, None)
+    >>> parse_range("bytes=9-3", 100), parse_range("bytes=" + "9" * 5000 + "-", 100), parse_range("items=0-5", 100)
+    ('unsatisfiable', 'unsatisfiable', None)
     """
-    if not header:
+    if header is None:
         return None
-    match = _RANGE.match(header)
-    if match is None:
-        return None  # multi-range or malformed: ignoring Range is always allowed
-    first, last = match.groups()
-    if not first and not last:
-        return None
-    if not first:  # suffix range: the last N bytes
-        length = int(last)
-        if length == 0 or size == 0:
-            return "unsatisfiable"
-        return (max(0, size - length), size - 1)
-    start = int(first)
-    end = int(last) if last else size - 1
-    if last and end < start:
-        return None  # invalid range-spec: ignore the header
-    if start >= size:
+    unit, sep, range_set = header.strip().partition("=")
+    unit = unit.strip()
+    if sep and _UNIT.fullmatch(unit) and unit.lower() != "bytes":
+        return None  # another range unit: a server MUST ignore it
+    if not sep or not unit:
+        return "unsatisfiable"  # not a ranges-specifier at all
+    specs = [part.strip() for part in range_set.split(",") if part.strip()]  # empty list elements are ignored
+    if not specs:
         return "unsatisfiable"
-    return (start, min(end, size - 1))
+    parsed = []
+    for spec in specs:
+        match = _SPEC.fullmatch(spec)
+        if match is None or not any(match.groups()):
+            return "unsatisfiable"
+        first, last = match.groups()
+        first_pos = _position(first) if first else -1
+        last_pos = _position(last) if last else -1
+        if first_pos is None or last_pos is None:
+            return "unsatisfiable"  # beyond any file offset: thousands of digits, say
+        if first and last and last_pos < first_pos:
+            return "unsatisfiable"  # an invalid range-spec
+        parsed.append((first_pos, last_pos))
+    if len(parsed) > 1:
+        return None  # well-formed multi-range: the whole file is a valid answer
+    first_pos, last_pos = parsed[0]
+    if first_pos < 0:  # suffix range: the last N bytes
+        if last_pos == 0 or size == 0:
+            return "unsatisfiable"
+        return (max(0, size - last_pos), size - 1)
+    if first_pos >= size:
+        return "unsatisfiable"
+    end = last_pos if last_pos >= 0 else size - 1
+    return (first_pos, min(end, size - 1))
 
 
 class SiteRequestHandler(http.server.BaseHTTPRequestHandler):
@@ -157,21 +196,23 @@ class SiteRequestHandler(http.server.BaseHTTPRequestHandler):
                 return None, 403, "path traversal refused"
             if segment.startswith("."):
                 return None, 404, "not found"
+        if len(decoded) > MAX_PATH_CHARS:
+            return None, 414, "path too long"
         root = self.server.site_root
         candidate = root.joinpath(*segments)
-        try:
+        try:  # any error of the file system (a name too long, a loop) is a plain 404
             resolved = candidate.resolve(strict=False)
-        except (OSError, RuntimeError):
-            return None, 404, "not found"
-        if resolved != root and not resolved.is_relative_to(root):
-            return None, 403, "outside the site"
-        if resolved.is_dir():
-            if not decoded.endswith("/"):
-                return None, 301, raw.split("?", 1)[0] + "/"
-            resolved = resolved / "index.html"
-            if not resolved.resolve().is_relative_to(root):
+            if resolved != root and not resolved.is_relative_to(root):
                 return None, 403, "outside the site"
-        if not resolved.is_file():
+            if resolved.is_dir():
+                if not decoded.endswith("/"):
+                    return None, 301, raw.split("?", 1)[0] + "/"
+                resolved = resolved / "index.html"
+                if not resolved.resolve().is_relative_to(root):
+                    return None, 403, "outside the site"
+            if not resolved.is_file():
+                return None, 404, "not found"
+        except (OSError, RuntimeError, ValueError):
             return None, 404, "not found"
         return resolved, 200, ""
 
@@ -199,12 +240,18 @@ class SiteRequestHandler(http.server.BaseHTTPRequestHandler):
             self._error(status, message, head=head)
             return
         try:
-            handle = open(file, "rb")
+            # No link followed at the last step (resolved paths hold none: one swapped in since
+            # is refused), and O_NONBLOCK so a FIFO cannot hang the thread; regular files only.
+            fd = os.open(file, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
         except OSError:
             self._error(404, "not found", head=head)
             return
+        handle = os.fdopen(fd, "rb")
         with handle:
             stat = os.fstat(handle.fileno())
+            if not S_ISREG(stat.st_mode):
+                self._error(404, "not found", head=head)
+                return
             size = stat.st_size
             wanted = parse_range(self.headers.get("Range"), size)
             if wanted == "unsatisfiable":

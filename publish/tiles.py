@@ -260,8 +260,9 @@ def write_pyramid(
     return dzi
 
 
-def _decode(path: Path) -> Image.Image:
-    """Decode an image file with Pillow, RGB, EXIF orientation ignored (planes hold coefficients).
+def _decode(path) -> Image.Image:
+    """Decode an image file (a path or a binary file object) with Pillow, RGB, EXIF orientation
+    ignored (planes hold coefficients).
 
     Pillow holds RGB as 4 bytes per pixel; OpenCV would need two 3-byte copies while decoding,
     and a numpy copy of Pillow's image would add a third. The levels are read from Pillow's
@@ -295,12 +296,12 @@ def tile_image_file(
 
     Parameters
     ----------
-    path : str or Path
-        A plane (or normals) image.
+    path : str, Path or binary file object
+        A plane (or normals) image; publish passes a file it opened without following links.
     folder : str or Path
         Where to write ``<name>.dzi`` and ``<name>_files/``.
     name : str, optional
-        Base name; the file's stem by default.
+        Base name; the file's stem by default (required for a file object).
     tile_size, overlap, quality, progress
         As :func:`write_pyramid`.
 
@@ -317,11 +318,16 @@ def tile_image_file(
     >>> tile_image_file(tmp / "plane_0.jpg", tmp).name
     'plane_0.dzi'
     """
-    path = Path(path)
+    if hasattr(path, "read"):
+        if not name:
+            raise ValueError("name is required when path is a file object")
+    else:
+        path = Path(path)
+        name = name or path.stem
     return write_pyramid(
         _decode(path),
         folder,
-        name or path.stem,
+        name,
         tile_size=tile_size,
         overlap=overlap,
         quality=quality,

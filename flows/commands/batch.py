@@ -14,7 +14,7 @@ Examples
 >>> register(parser.add_subparsers(dest="command"))
 >>> args = parser.parse_args(["batch", "caps", "site", "--serve", "--cron", "0 2 * * *"])
 >>> args.serve, args.cron, args.method
-(True, '0 2 * * *', 'rbf')
+(True, '0 2 * * *', 'bilinear')
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from flows.launch import (
     settings_from,
     start_prefect,
 )
+from formats.overlap import check_outside_inputs
 
 DEPLOYMENT = "nightly"
 NO_SERVER = (
@@ -85,6 +86,7 @@ def run(args) -> int:
     choice = runner_choice(args)
     if not Path(args.captures).is_dir():
         raise InputFolderError(f"captures folder {args.captures} does not exist")
+    check_outside_inputs(args.site, [args.captures], what="site")
     if args.serve and not (args.api_url or os.environ.get("PREFECT_API_URL")):
         raise OptionError("--serve", NO_SERVER)
     start_prefect(args)

@@ -2,7 +2,8 @@
 
 Writes the ``.lp`` (the frames with a light, in natural name order, 2 before 10; names
 relative to the ``.lp``'s folder when the images are below it, else absolute), ``calib.json``
-and ``calib-contact.png`` beside it, and optionally a relight
+and ``calib-contact.png`` beside it (in its ``calib/`` subfolder when the ``.lp`` goes into the
+image folder, or into ``--report-dir``: never among the images), and optionally a relight
 ``.dome`` and a new version of a dome profile. ``--sphere X,Y,R`` takes image pixels with x to
 the right and y down from the top-left corner, as image viewers show them.
 
@@ -26,11 +27,12 @@ import numpy as np
 from calib.calibrate import calibrate
 from calib.direction import Camera
 from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
-from calib.outputs import dome_file, lp_names, write_calibration
+from calib.outputs import CONTACT_SHEET, DOCUMENT, dome_file, lp_names, write_calibration
 from calib.profile import add_profile_version, profile_from_calibration, profile_versions
 from flows.commands import HelpFormatter
 from flows.errors import OptionError
 from flows.progress import progress_bar
+from formats.overlap import check_outside_inputs, same_path
 
 
 def parse_sphere(text: str) -> tuple[float, float, float]:
@@ -80,6 +82,9 @@ def register(subparsers) -> None:
     )
     parser.add_argument("input", metavar="INPUT_DIR", help="folder of images (PNG, JPEG, TIFF, TGA), one per light")
     parser.add_argument("-o", "--output", metavar="LIGHTS.lp", required=True, help="the .lp file to write")
+    parser.add_argument("--report-dir", metavar="DIR", type=Path,
+                        help="folder for calib.json and calib-contact.png (default: beside the .lp, "
+                             "or its calib/ subfolder when the .lp goes into INPUT_DIR)")
     parser.add_argument("--sphere", dest="spheres", metavar="X,Y,R", type=parse_sphere, action="append",
                         help="a sphere's centre and radius in image pixels (repeatable); found automatically if absent")
     parser.add_argument("--focal-mm", type=_positive, help="lens focal length, for the perspective model")
@@ -108,6 +113,22 @@ def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
     return Camera(), "orthographic (no focal length)"
 
 
+def report_folder(args, lp_path: Path) -> Path:
+    """Where ``calib.json`` and the contact sheet go: never into the image folder itself.
+
+    The contact sheet is a PNG without a light: in the image folder it would be taken for a
+    frame by the next command (``encode`` refuses a folder whose images the ``.lp`` does not
+    all name; a second ``calibrate`` would calibrate it).
+    """
+    images = Path(args.input)
+    if args.report_dir is not None:
+        if same_path(args.report_dir, images):
+            raise OptionError("--report-dir", f"{args.report_dir} is the image folder: choose another")
+        return args.report_dir
+    folder = lp_path.parent
+    return folder / "calib" if same_path(folder, images) else folder
+
+
 def run(args) -> int:
     """Run the calibration and write its files; return the exit code."""
     lp_path = Path(args.output)
@@ -117,12 +138,17 @@ def run(args) -> int:
         raise OptionError("--min-lights", f"must be at least 1, got {args.min_lights}")
     if args.profile_out and Path(args.profile_out).exists():
         profile_versions(args.profile_out)  # a broken profile fails here, before any work
+    reports = report_folder(args, lp_path)
     paths = list_images(args.input, exclude=args.exclude)
+    outputs = [lp_path, reports / DOCUMENT, reports / CONTACT_SHEET] + ([Path(args.dome_out)] if args.dome_out else [])
+    for output in outputs:
+        check_outside_inputs(output, paths, what="output file")
+    stack = ImageStack(paths)
+    stack.check_headers()  # a mismatched or oversized stack is refused before any decoding
     first = read_image(paths[0])
     height, width = first.shape[:2]
     camera, camera_source = _camera(args, paths[0], width)
     pixel_size = args.image_width_mm / width if args.image_width_mm else None
-    stack = ImageStack(paths)
     with progress_bar(f"calibrating {len(paths)} images") as report:
         cal = calibrate(
             stack, names=stack.names, spheres=args.spheres, camera=camera, pixel_size_mm=pixel_size,
@@ -135,7 +161,7 @@ def run(args) -> int:
                                          image_width_mm=args.image_width_mm, label=lp_path.stem,
                                          notes=f"rtiflow calibrate {Path(args.input)}"))
     written = write_calibration(lp_path, cal, lp_names(paths, lp_path), source=str(Path(args.input)),
-                                camera_source=camera_source, dome=dome)
+                                camera_source=camera_source, dome=dome, report_dir=reports)
     if args.profile_out:
         gains = None if cal.gains is None else np.where(np.isfinite(cal.gains), cal.gains, 1.0)
         profile = profile_from_calibration(
@@ -151,5 +177,5 @@ def run(args) -> int:
         print(f"  rejected {name}: {reason}")
     for warning in cal.warnings:
         print(f"  warning: {warning}")
-    print(f"wrote {lp_path}, calib.json and calib-contact.png in {lp_path.parent}")
+    print(f"wrote {lp_path}; {DOCUMENT} and {CONTACT_SHEET} in {reports}")
     return 0

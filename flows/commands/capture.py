@@ -15,6 +15,14 @@ go to stderr. Exit code 0 when every LED has a frame (dead LEDs are named), 1 wh
 still missing (resume), 2 with one line on a bad option, a bad profile, an unreachable port or a
 device that does not answer the handshake.
 
+Every option is checked before anything is opened or made: ``--session-id`` is one plain folder
+name (:func:`dome.session.check_session_id`), ``--leds`` 1..9999, ``--size`` even, at least
+32x32 and at most 2048x2048 pixels in all (:data:`dome.camera.MAX_SIMULATED_PIXELS`: the
+simulated camera renders in floating point), ``--seed`` 0..2**31-1, ``--level``, ``--pulse-ms``
+and ``--frame-timeout`` finite and in range, ``--out`` a folder (or a path to make one),
+``--hot-folder`` an existing folder, ``--port`` a device or a pyserial URL (not a regular
+file), ``--object`` and ``--operator`` one line of text.
+
 Examples
 --------
 >>> import argparse
@@ -29,17 +37,25 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
 from calib.profile import read_profile
-from dome.capture import ALL_FAULTS, capture, resume_session, simulate_capture, start_session
+from dome.camera import check_simulated_size
+from dome.capture import (ALL_FAULTS, MAX_SEED, capture, resume_session, simulate_capture,
+                          start_session)
 from dome.driver import Dome
+from dome.errors import DomePortError
 from dome.sequencer import CaptureSettings
-from dome.session import load_session
+from dome.session import MAX_LEDS, check_session_id, load_session
+from dome.transport import check_port as check_port_name
 from flows.commands import HelpFormatter
 from flows.errors import FlowsError, OptionError
 from flows.progress import progress_bar
+
+#: Longest ``--object`` / ``--operator`` text.
+MAX_LABEL = 200
 
 
 class ProfileError(FlowsError):
@@ -57,10 +73,11 @@ def parse_size(text: str, *, option: str = "--size") -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise OptionError(option, f"must be WIDTHxHEIGHT (e.g. 160x120), got {text!r}") from None
-    if width < 32 or height < 32 or width % 2 or height % 2:
-        raise OptionError(option, f"must be even and at least 32x32, got {text!r}")
-    return width, height
+        raise OptionError(option, f"must be WIDTHxHEIGHT (e.g. 160x120), got {text[:40]!r}") from None
+    try:
+        return check_simulated_size((width, height))
+    except ValueError as exc:
+        raise OptionError(option, str(exc).replace("size must", "must")) from None
 
 
 def parse_faults(text: str | None, *, option: str = "--faults") -> list[str]:
@@ -92,6 +109,10 @@ def read_profile_leds(path: Path) -> tuple[list[int], dict]:
     """
     profile = read_profile(path)
     leds = [int(i) for i in profile.leds]
+    bad = [i for i in leds if not 1 <= i <= MAX_LEDS]
+    if bad or len(set(leds)) != len(leds):
+        problem = f"LED index {bad[0]} is not in 1..{MAX_LEDS}" if bad else "an LED index repeats"
+        raise ProfileError(f"dome profile {path}: {problem}")
     return leds, {"path": str(Path(path).resolve()), "version": profile.version,
                   "source": profile.source}
 
@@ -110,7 +131,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--dark", action="store_true", help="also shoot a dark frame (all LEDs off)")
     parser.add_argument("--resume", type=Path, metavar="SESSION_DIR", help="shoot what this session misses")
     parser.add_argument("--simulate", action="store_true", help="use the simulated dome and camera")
-    parser.add_argument("--leds", type=int, default=16, help="simulated dome: LED count")
+    parser.add_argument("--leds", type=int, help="simulated dome: LED count (default 16)")
     parser.add_argument("--size", default="160x120", metavar="WxH", help="simulated camera: frame size")
     parser.add_argument("--faults", metavar="KIND,...",
                         help=f"simulated faults: {', '.join(ALL_FAULTS)} or 'all'")
@@ -131,39 +152,114 @@ def _announce(folder: Path) -> None:
     print(folder, flush=True)
 
 
+def _one_line(option: str, text: str) -> None:
+    if len(text) > MAX_LABEL or any(ord(c) < 32 or ord(c) == 127 for c in text):
+        raise OptionError(option, f"must be one line of at most {MAX_LABEL} characters, without "
+                                  f"control characters")
+
+
+def _check_folder_option(option: str, path: Path, *, must_exist: bool, what: str = "") -> None:
+    """A folder option: an existing folder, or (``must_exist=False``) a path where one can be made."""
+    if path.is_dir():
+        return
+    note = f" (not {what})" if what else ""
+    if path.exists() or path.is_symlink():
+        raise OptionError(option, f"{path} is not a folder{note}")
+    if must_exist:
+        raise OptionError(option, f"{path} does not exist{note}")
+    for parent in path.parents:
+        if parent.exists() or parent.is_symlink():
+            if not parent.is_dir():
+                raise OptionError(option, f"{path}: {parent} is not a folder")
+            return
+
+
+def check_port(port: str | None) -> None:
+    """Refuse a ``--port`` that can never be a dome's (:func:`dome.transport.check_port`)."""
+    if port is None:
+        return
+    try:
+        check_port_name(port)
+    except DomePortError as exc:
+        raise OptionError("--port", str(exc)) from None
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Check every option of ``rtiflow capture`` before anything is opened or made.
+
+    Raises
+    ------
+    OptionError
+        Naming the first bad option and its rule.
+    """
+    if args.session_id is not None:
+        try:
+            check_session_id(args.session_id)
+        except ValueError as exc:
+            raise OptionError("--session-id", str(exc).replace("session id must", "must")) from None
+    if args.leds is not None and not 1 <= args.leds <= MAX_LEDS:
+        raise OptionError("--leds", f"must be in 1..{MAX_LEDS}, got {args.leds}")
+    parse_size(args.size)
+    parse_faults(args.faults)
+    if not 0 <= args.seed <= MAX_SEED:
+        raise OptionError("--seed", f"must be in 0..{MAX_SEED}, got {args.seed}")
+    _capture_settings(args)
+    _one_line("--object", args.object)
+    _one_line("--operator", args.operator)
+    if args.resume is not None:
+        _check_folder_option("--resume", args.resume, must_exist=True,
+                             what="a capture session folder")
+    if args.out is not None:
+        _check_folder_option("--out", args.out, must_exist=False)
+    if args.hot_folder is not None:
+        _check_folder_option("--hot-folder", args.hot_folder, must_exist=True)
+    check_port(args.port)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow capture``."""
+    check_options(args)
     if args.simulate:
         result = _run_simulated(args)
     elif args.resume:
         data = load_session(args.resume)
-        if data.get("settings", {}).get("simulate"):
+        if data["settings"].get("simulate"):
             raise OptionError("--resume", f"{args.resume} is a simulated session: add --simulate")
-        _announce(args.resume)
-        with progress_bar(f"capture {args.resume.name}") as report:
-            result = capture(args.resume, port=args.port,
-                             hot_folder=args.hot_folder, progress=report, retry_dead=args.retry_dead)
+        with progress_bar(f"capture {args.resume.name}") as report, _port_errors(args.port):
+            result = capture(args.resume, port=args.port, hot_folder=args.hot_folder,
+                             progress=report, retry_dead=args.retry_dead, on_session=_announce)
     else:
         result = _run_dome(args)
     print(result.summary(), file=sys.stderr)
     return 0 if result.state == "complete" else 1
 
 
+@contextlib.contextmanager
+def _port_errors(port: str | None):
+    """Report a port that cannot be opened as a ``--port`` error (when the option was given)."""
+    try:
+        yield
+    except DomePortError as exc:
+        if port is None:
+            raise
+        raise OptionError("--port", str(exc)) from None
+
+
 def _run_simulated(args) -> object:
     if args.resume:
-        load_session(args.resume)
-        _announce(args.resume)
+        data = load_session(args.resume)
+        if not data["settings"].get("simulate"):
+            raise OptionError("--resume", f"{args.resume} was not captured with --simulate: "
+                                          f"resume it on a dome (without --simulate)")
         with progress_bar(f"capture {args.resume.name}") as report:
-            return resume_session(args.resume, progress=report)
+            return resume_session(args.resume, progress=report, on_session=_announce)
     if args.out is None:
         raise OptionError("--out", "CAPTURES is required for a new session")
-    if not 1 <= args.leds <= 9999:
-        raise OptionError("--leds", f"must be in 1..9999, got {args.leds}")
     size, faults = parse_size(args.size), parse_faults(args.faults)
     with progress_bar("capture (simulated)") as report:
-        return simulate_capture(args.out, leds=args.leds, size=size, faults=faults,
-                                seed=args.seed, dark=args.dark, session_id=args.session_id,
-                                progress=report, on_session=_announce)
+        return simulate_capture(args.out, leds=16 if args.leds is None else args.leds, size=size,
+                                faults=faults, seed=args.seed, dark=args.dark,
+                                session_id=args.session_id, progress=report, on_session=_announce)
 
 
 def _capture_settings(args) -> CaptureSettings:
@@ -185,10 +281,8 @@ def _run_dome(args) -> object:
     if missing:
         raise OptionError(missing[0], f"missing: a capture needs {', '.join(missing)} (or --simulate, or --resume)")
     leds, profile = read_profile_leds(args.profile)
-    if not args.hot_folder.is_dir():
-        raise OptionError("--hot-folder", f"{args.hot_folder} does not exist")
     settings = _capture_settings(args)
-    with Dome.open(args.port) as dome:  # port and handshake checked before any folder is made
+    with _port_errors(args.port), Dome.open(args.port) as dome:  # checked before any folder is made
         if max(leds) > dome.n_leds:
             raise ProfileError(f"dome profile {args.profile} uses LED {max(leds)} but the dome on "
                                f"{args.port} has {dome.n_leds} LEDs")
@@ -199,4 +293,3 @@ def _run_dome(args) -> object:
     _announce(folder)
     with progress_bar(f"capture {folder.name}") as report:
         return capture(folder, progress=report)
-

@@ -25,6 +25,7 @@ import json
 import time
 from pathlib import Path
 
+from encode.options import METHODS, EncodeOptions
 from flows.commands import HelpFormatter
 from flows.errors import OptionError
 from flows.launch import (
@@ -36,6 +37,7 @@ from flows.launch import (
     validation_error,
 )
 from formats.durable import write_text
+from formats.overlap import check_outside_inputs
 
 DEFAULT_ROOT = Path("rtiflow-demo")
 
@@ -62,8 +64,8 @@ def register(subparsers) -> None:
                         help="folder of the session folders")
     parser.add_argument("--session-id", help="session folder name (default: demo-<time>); an "
                         "existing one is resumed")
-    parser.add_argument("--method", default="rbf", choices=("ptm", "lptm", "hsh", "rbf", "bilinear", "ycc"),
-                        help="encoder")
+    parser.add_argument("--method", default=EncodeOptions.method, choices=METHODS,
+                        help="encoder (default: the one that measures best per byte)")
     parser.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
     parser.add_argument("--holdout", type=int, default=8,
                         help="hold every k-th light out of the fit to measure unseen lights (0: none)")
@@ -112,6 +114,7 @@ def run(args) -> int:
     """Run the demo; return the exit code."""
     started = time.perf_counter()
     spec, settings = _inputs(args)
+    check_outside_inputs(args.site, [args.captures], what="site")
     choice = runner_choice(args)
     booting = None if args.no_prefect else begin_prefect(args)
     from flows.bars import StepBars

@@ -22,10 +22,11 @@ Examples
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from dome.develop import develop_session
+from dome.develop import MAX_WB, develop_session
 from flows.commands import HelpFormatter
 from flows.errors import OptionError
 from flows.progress import progress_bar
@@ -37,19 +38,30 @@ def parse_wb(text: str | None) -> list[float] | None:
     Raises
     ------
     OptionError
-        Naming ``--wb``, when the text is not 3 or 4 positive numbers.
+        Naming ``--wb``, when the text is not 3 or 4 finite numbers in (0, 64].
+
+    Examples
+    --------
+    >>> parse_wb("nan,1,1")
+    Traceback (most recent call last):
+    ...
+    flows.errors.OptionError: --wb: must be 3 or 4 finite numbers in (0, 64], got 'nan,1,1'
     """
     if text is None:
         return None
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise OptionError("--wb", f"must be numbers R,G,B[,G2], got {text!r}") from None
+        raise OptionError("--wb", f"must be numbers R,G,B[,G2], got {text[:40]!r}") from None
     if len(values) == 3:
         values.append(values[1])
-    if len(values) != 4 or min(values) <= 0:
-        raise OptionError("--wb", f"must be 3 or 4 positive numbers, got {text!r}")
+    if len(values) != 4 or not all(math.isfinite(v) and 0 < v <= MAX_WB for v in values):
+        raise OptionError("--wb", f"must be 3 or 4 finite numbers in (0, {MAX_WB:g}], got {text[:40]!r}")
     return values
+
+
+#: Most frames developed at once.
+MAX_WORKERS = 64
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -74,10 +86,14 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow develop``."""
-    if args.workers < 1:
-        raise OptionError("--workers", f"must be at least 1, got {args.workers}")
+    if not 1 <= args.workers <= MAX_WORKERS:
+        raise OptionError("--workers", f"must be in 1..{MAX_WORKERS}, got {args.workers}")
+    wb = parse_wb(args.wb)
+    for option, path in (("SESSION_DIR", args.session), ("--flat", args.flat)):
+        if path is not None and path.exists() and not path.is_dir():
+            raise OptionError(option, f"{path} is not a folder")
     with progress_bar(f"develop {args.session.name}") as report:
-        result = develop_session(args.session, workers=args.workers, wb=parse_wb(args.wb),
+        result = develop_session(args.session, workers=args.workers, wb=wb,
                                  flat=args.flat, dark=not args.no_dark, output_color=args.color,
                                  fmt=args.format, previews=not args.no_previews, progress=report)
     clipped = {led: n for led, n in result.clipped.items() if n}

@@ -11,6 +11,11 @@
 ``--profile-out FILE`` writes the simulated dome's profile, so that ``rtiflow capture --port``
 can be tried end to end without hardware.
 
+Every number is checked before a port is opened or a simulator started: the LED 1..9999,
+``--level`` 1..255, ``--hold`` and ``--duration`` finite and at most a day, ``--seed``
+0..2**31-1, ``--size`` as ``rtiflow capture`` takes it; ``--port`` must be a device or a pyserial
+URL, not a regular file (:func:`dome.transport.check_port`).
+
 Examples
 --------
 >>> import argparse
@@ -24,6 +29,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
@@ -34,12 +40,16 @@ import numpy as np
 
 from calib.profile import DomeProfile, add_profile_version
 from dome.camera import SimulatedCamera, simulated_leds
-from dome.capture import ALL_FAULTS
+from dome.capture import ALL_FAULTS, MAX_SEED
 from dome.driver import Dome
+from dome.session import MAX_LEDS
 from dome.simulator import DOME_FAULTS, Simulator
 from flows.commands import HelpFormatter
-from flows.commands.capture import parse_faults, parse_size
+from flows.commands.capture import check_port, parse_faults, parse_size
 from flows.errors import FlowsError, OptionError
+
+#: Longest ``--hold`` and ``--duration``, in seconds (a day).
+MAX_SECONDS = 86400.0
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -73,10 +83,25 @@ def register(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
+def _seconds(option: str, value: float | None, *, zero: bool) -> None:
+    if value is None:
+        return
+    if not (math.isfinite(value) and (value >= 0 if zero else value > 0) and value <= MAX_SECONDS):
+        low = "0 <= S" if zero else "0 < S"
+        raise OptionError(option, f"must be {low} <= {MAX_SECONDS:g} seconds, got {value}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow dome``."""
     if args.action == "simulate":
         return _simulate(args)
+    check_port(args.port)
+    if args.action == "on":  # checked before the port is opened
+        if not 1 <= args.led <= MAX_LEDS:
+            raise OptionError("N", f"LED must be in 1..{MAX_LEDS}, got {args.led}")
+        if not 1 <= args.level <= 255:
+            raise OptionError("--level", f"must be in 1..255, got {args.level}")
+        _seconds("--hold", args.hold, zero=True)
     with Dome.open(args.port) as dome:
         info = dome.info
         if args.action == "ping":
@@ -107,13 +132,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args) -> int:
-    if not 1 <= args.leds <= 9999:
-        raise OptionError("--leds", f"must be in 1..9999, got {args.leds}")
+    if not 1 <= args.leds <= MAX_LEDS:
+        raise OptionError("--leds", f"must be in 1..{MAX_LEDS}, got {args.leds}")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise OptionError("--seed", f"must be in 0..{MAX_SEED}, got {args.seed}")
+    _seconds("--duration", args.duration, zero=False)
+    size = parse_size(args.size)
     faults = parse_faults(args.faults)
+    for option, path in (("--hot-folder", args.hot_folder), ("--profile-out", args.profile_out)):
+        if path is not None and (path.is_dir() if option == "--profile-out" else
+                                 (path.exists() and not path.is_dir())):
+            raise OptionError(option, f"{path} is {'a folder' if path.is_dir() else 'not a folder'}")
     positions = simulated_leds(args.leds)
     camera = None
     if args.hot_folder is not None:
-        camera = SimulatedCamera(args.hot_folder, leds=positions, size=parse_size(args.size),
+        camera = SimulatedCamera(args.hot_folder, leds=positions, size=size,
                                  seed=args.seed, faults=[f for f in faults if f not in DOME_FAULTS])
     elif any(f not in DOME_FAULTS for f in faults):
         raise OptionError("--faults", "camera faults need --hot-folder (the simulated camera)")

@@ -15,7 +15,7 @@ Examples
 >>> args.method, parse_ycc_planes(args.ycc_planes)
 ('ycc', (6, 6))
 >>> options_from(args).planes, options_from(args).quality  # the defaults are EncodeOptions'
-(18, 95)
+(18, None)
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import re
 import sys
 from pathlib import Path
 
-from formats.lp import read_lp
+from formats.lp import horizon_warning, read_lp
+from formats.overlap import check_outside_inputs
 from encode.bundle import read_info
 from encode.encoder import encode_folder_to
 from encode.errors import InputError, OptionError
@@ -41,6 +42,8 @@ FLAGS = {
     "planes": "--planes",
     "ycc_planes": "--ycc-planes",
     "quality": "--quality",
+    "target_kb": "--target-kb",
+    "target_psnr": "--target-psnr",
     "sigma": "--sigma",
     "regularisation": "--regularisation",
     "resolution": "--resolution",
@@ -63,13 +66,21 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument("input", type=Path, metavar="INPUT_DIR", help="folder of images plus one .lp file")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT_DIR", help="bundle folder to create")
-    parser.add_argument("--method", required=True, choices=METHODS, help="encoding")
+    parser.add_argument("--method", default=EncodeOptions.method, choices=METHODS,
+                        help="encoding (default: the one that measures best per byte)")
     parser.add_argument("--planes", type=int, metavar="N", help=f"coefficient planes (defaults: {DEFAULT_PLANES})")
     parser.add_argument("--ycc-planes", metavar="NY,NC", help="ycc: luma and chroma planes (default N/3,N/3)")
-    parser.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
-                        help="JPEG quality of the planes")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
+                      help="JPEG quality of every plane image, 1-100 (default: one quality per plane image, "
+                           "chosen so that the JPEGs cost at most 0.1 dB)")
+    size.add_argument("--target-kb", type=float, metavar="KB",
+                      help="bundle size in kilobytes: the best rendering that fits")
+    size.add_argument("--target-psnr", type=float, metavar="DB",
+                      help="held-out PSNR (as cross-validation predicts it) with the fewest bytes")
     parser.add_argument("--sigma", type=float, metavar="S",
-                        help="rbf kernel / bilinear prior width (default: cross-validated on the lights)")
+                        help="rbf kernel width; for bilinear, relight's Gaussian prior of this width instead of "
+                             "the default, a kriging prior cross-validated on the lights")
     parser.add_argument("--regularisation", type=float, metavar="K",
                         help="bilinear Tikhonov weight, or ptm/lptm/hsh ridge weight (0: plain least "
                         "squares); default: cross-validated")
@@ -113,6 +124,8 @@ def options_from(args: argparse.Namespace) -> EncodeOptions:
         planes=args.planes,
         ycc_planes=parse_ycc_planes(args.ycc_planes),
         quality=args.quality,
+        target_kb=args.target_kb,
+        target_psnr=args.target_psnr,
         sigma=args.sigma,
         regularisation=args.regularisation,
         resolution=args.resolution,
@@ -141,10 +154,12 @@ def run(args) -> int:
     if not lp_path.is_file():
         raise InputError(f"{lp_path}: light file not found")
     light_file = read_lp(lp_path)
+    below = horizon_warning(light_file, source=str(lp_path))
     matched = match_images(args.input, light_file.names, light_file.vectors, source=lp_path.name)
+    check_outside_inputs(out, [args.input, lp_path, *matched.paths], replacing=args.overwrite)
     if matched.note:
         say("note", matched.note)
-    for warning in options.warnings:
+    for warning in [*([below] if below else []), *options.warnings]:
         say("warning", warning)
     with progress_bar(f"encoding {args.method}") as report:
         written = encode_folder_to(out, matched.paths, matched.lights, options, overwrite=args.overwrite,
@@ -157,4 +172,23 @@ def run(args) -> int:
         f"{written}: {info.type}/{info.colorspace}, {info.nplanes} planes, {info.width}x{info.height}, "
         f"{len(info.lights)} lights{extra}{sigma}"
     )
+    print(f"  {rate_summary(written, info)}")
     return 0
+
+
+def rate_summary(folder: Path, info) -> str:
+    """One line on the plane images: their qualities, how they were chosen, size and prediction."""
+    rate = info.extra.get("rate") or {}
+    qualities = rate.get("plane_quality") or [info.quality]
+    kb = sum(p.stat().st_size for p in Path(folder).iterdir() if p.is_file()) / 1024
+    how = {"quality": "as given", "auto": "chosen to cost at most 0.1 dB", "target_kb": "for --target-kb",
+           "target_psnr": "for --target-psnr"}.get(rate.get("mode"), "as given")
+    predicted = (rate.get("predicted") or {}).get("held_out_psnr")
+    guess = f"; predicted held-out PSNR {predicted:.2f} dB" if predicted is not None else ""
+    figures = rate.get("predicted") or {}
+    if "smallest_kb" in figures:
+        guess += (f"; the target is out of reach: {figures['smallest_kb']:.0f} KB is the smallest at "
+                  f"{info.nplanes} planes (fewer --planes go lower)")
+    if "best_psnr" in figures:
+        guess += "; the target is out of reach: this is the best the fit predicts (more --planes, or another --method)"
+    return f"JPEG qualities {','.join(map(str, qualities))} ({how}); {kb:.0f} KB{guess}"

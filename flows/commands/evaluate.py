@@ -23,7 +23,7 @@ from pathlib import Path
 
 from encode.bundle import read_bundle
 from encode.evaluation import choose_holdout, evaluate_folder, worst_error_map
-from encode.images import match_images
+from encode.images import check_images, match_images
 from encode.render import RBF_KERNELS
 from encode.report import quality_table, write_quality_json, write_report
 from flows.commands import HelpFormatter
@@ -31,7 +31,8 @@ from flows.errors import OptionError
 from flows.inputs import find_lp
 from flows.outputs import check_output_folder
 from flows.progress import progress_bar
-from formats.lp import read_lp
+from formats.lp import horizon_warning, read_lp
+from formats.overlap import OverlapError, check_outside_inputs, same_path
 
 __all__ = ["register", "run"]
 
@@ -60,6 +61,20 @@ def register(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
+def _check_report_folder(out: Path, args, lp_path: Path, paths) -> None:
+    """Refuse a report folder that is an input folder, or reports that would overwrite an input.
+
+    quality.png in the image folder would become a frame without a light for the next command;
+    quality.json in the bundle would be published with it.
+    """
+    for folder in (args.input_dir, args.bundle):
+        if same_path(out, folder):
+            raise OverlapError(f"{out}: the report folder is the input {folder}: choose another (-o)")
+    inputs = [lp_path, *paths, *(p for p in Path(args.bundle).iterdir())]
+    for name in ("quality.json", "quality.png"):
+        check_outside_inputs(out / name, inputs, what="report file")
+
+
 def run(args) -> int:
     """Evaluate ``args.bundle`` against ``args.input_dir``; write the report into ``args.output``."""
     if args.holdout is not None and args.holdout < 2:
@@ -67,14 +82,19 @@ def run(args) -> int:
     bundle = read_bundle(args.bundle)
     lp_path = args.lp if args.lp is not None else find_lp(args.input_dir)
     light_file = read_lp(lp_path)
+    below = horizon_warning(light_file, source=str(lp_path))
+    if below:
+        print(f"warning: {below}", file=sys.stderr)
     matched = match_images(args.input_dir, light_file.names, light_file.vectors, source=str(lp_path))
     if matched.note:
         print(f"note: {matched.note}", file=sys.stderr)
+    check_images(matched.paths)  # one size, depth and kind, from the headers, before any decoding
     held = choose_holdout(bundle, len(matched.paths), every=args.holdout, bundle_name=str(args.bundle),
                           lights_name=str(lp_path))
     if held.note:
         print(f"note: {held.note}", file=sys.stderr)
     out = check_output_folder(args.output)  # made when the report is written
+    _check_report_folder(out, args, lp_path, matched.paths)
     with progress_bar("evaluating") as report:
         result = evaluate_folder(bundle, matched.paths, matched.lights, holdout=held.indices,
                                  rbf_kernel=args.kernel, progress=report)

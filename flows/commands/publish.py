@@ -1,5 +1,11 @@
 """``rtiflow publish``: put a bundle online as ``SITE_DIR/OBJECT_ID/`` with the viewer.
 
+Every option is checked before anything is read or written, each refusal one line naming the
+option (``--id``, ``--title``, ``--keep``, ``--tile-size``), the metadata file and its field, or
+the folder: the title follows the same rule whether it comes from ``--title`` or from the
+metadata file (:func:`publish.metadata.text_problem`), and the bundle and the metadata file must
+lie outside the site (:func:`publish.site.check_separate`).
+
 Examples
 --------
 >>> import argparse
@@ -13,13 +19,14 @@ Examples
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 from flows.commands import HelpFormatter
 from flows.errors import OptionError
 from flows.progress import progress_bar
-from publish.metadata import read_metadata
-from publish.site import publish_bundle, validate_object_id
+from publish.metadata import MAX_TITLE_CHARS, read_metadata, text_problem
+from publish.site import MAX_KEEP, check_separate, publish_bundle, validate_object_id
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -35,13 +42,15 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("site", type=Path, metavar="SITE_DIR", help="site folder (created if needed)")
     parser.add_argument("--id", dest="object_id", required=True, metavar="OBJECT_ID",
                         help="folder name of the object in the site (letters, digits, . _ -)")
-    parser.add_argument("--title", default=None, help="title shown by the viewer and the index (default: the id)")
+    parser.add_argument("--title", default=None,
+                        help=f"title shown by the viewer and the index, at most {MAX_TITLE_CHARS} characters "
+                        "(default: the metadata's title, else the id)")
     parser.add_argument("--metadata", type=Path, default=None, metavar="META.json",
                         help="JSON object: title, object, institution, licence, capture_date, ...")
-    parser.add_argument("--keep", type=int, default=3, metavar="N", help="versions of the object to keep")
+    parser.add_argument("--keep", type=integer, default=3, metavar="N", help=f"versions of the object to keep (1..{MAX_KEEP})")
     parser.add_argument("--tiles", action="store_true",
                         help="publish DeepZoom pyramids even for images of 4096 px or less")
-    parser.add_argument("--tile-size", type=int, default=256, help="tile side of the DeepZoom pyramids")
+    parser.add_argument("--tile-size", type=integer, default=256, help="tile side of the DeepZoom pyramids")
     parser.set_defaults(func=run)
     return parser
 
@@ -54,8 +63,15 @@ def run(args) -> int:
         raise OptionError("--id", str(exc)) from None
     if args.keep < 1:
         raise OptionError("--keep", f"must be at least 1, got {args.keep}")
+    if args.keep > MAX_KEEP:
+        raise OptionError("--keep", f"must be at most {MAX_KEEP}, got {args.keep}")
     if not 16 <= args.tile_size <= 4096:
         raise OptionError("--tile-size", f"must be in 16..4096, got {args.tile_size}")
+    if args.title is not None:
+        problem = text_problem(args.title.strip(), field="title") or ("" if args.title.strip() else "must not be empty")
+        if problem:
+            raise OptionError("--title", problem)
+    check_separate(args.site, args.bundle, args.metadata)
     metadata = read_metadata(args.metadata) if args.metadata is not None else None
     with progress_bar(f"publishing {args.object_id}") as report:
         result = publish_bundle(
@@ -78,3 +94,22 @@ def run(args) -> int:
     for note in result.notes:
         print(f"note: {note}")
     return 0
+
+
+def integer(text: str) -> int:
+    """An integer option's value: at most 18 digits, else one short argparse error (not the whole text).
+
+    Examples
+    --------
+    >>> integer("42"), integer("-1")
+    (42, -1)
+    >>> integer("9" * 5000)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: not an integer of at most 18 digits: '9999999999…' (5000 characters)
+    """
+    if not re.fullmatch(r"[+-]?[0-9]{1,18}", text.strip()):
+        shown = repr(text) if len(text) <= 20 else f"{text[:10]!r}… ({len(text)} characters)"
+        shown = shown.replace("'…", "…'") if len(text) > 20 else shown
+        raise argparse.ArgumentTypeError(f"not an integer of at most 18 digits: {shown}")
+    return int(text)

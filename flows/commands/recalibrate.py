@@ -27,6 +27,7 @@ from flows.commands import HelpFormatter
 from flows.commands.calibrate import parse_sphere
 from flows.errors import BatchError, FlowsError, OptionError
 from flows.launch import add_prefect_options, say, start_prefect
+from formats.overlap import check_outside_inputs
 
 
 def register(subparsers) -> None:
@@ -62,6 +63,8 @@ def run(args) -> int:
         raise OptionError("--profile", "needs --captures (the sessions to republish)")
     if args.captures and not Path(args.captures).is_dir():
         raise OptionError("--captures", f"captures folder {args.captures} does not exist")
+    if args.site:
+        check_outside_inputs(args.site, [folder, *([args.captures] if args.captures else [])], what="site")
     start_prefect(args)
     from flows.recalibrate import recalibrate
 

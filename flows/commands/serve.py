@@ -12,6 +12,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -30,7 +31,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         formatter_class=HelpFormatter,
     )
     parser.add_argument("site", type=Path, metavar="SITE_DIR", help="site folder made by rtiflow publish")
-    parser.add_argument("--port", type=int, default=8000, help="TCP port (0: any free port)")
+    parser.add_argument("--port", type=integer, default=8000, help="TCP port (0: any free port)")
     parser.set_defaults(func=run)
     return parser
 
@@ -49,3 +50,22 @@ def run(args) -> int:
     finally:
         server.server_close()
     return 0
+
+
+def integer(text: str) -> int:
+    """An integer option's value: at most 18 digits, else one short argparse error (not the whole text).
+
+    Examples
+    --------
+    >>> integer("42"), integer("-1")
+    (42, -1)
+    >>> integer("9" * 5000)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: not an integer of at most 18 digits: '9999999999…' (5000 characters)
+    """
+    if not re.fullmatch(r"[+-]?[0-9]{1,18}", text.strip()):
+        shown = repr(text) if len(text) <= 20 else f"{text[:10]!r}… ({len(text)} characters)"
+        shown = shown.replace("'…", "…'") if len(text) > 20 else shown
+        raise argparse.ArgumentTypeError(f"not an integer of at most 18 digits: {shown}")
+    return int(text)

@@ -127,3 +127,77 @@ def test_profile_validation():
     with pytest.raises(ValueError, match="shape"):
         DomeProfile(leds=[1, 2], directions=DIRECTIONS)
     assert np.linalg.norm(DomeProfile(leds=[1], directions=[[0, 0, 2]]).directions) == pytest.approx(1.0)
+
+
+# ----------------------------------------------------------------------------- JSON that is not JSON
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('{"directions": [{"x": 0, "y": 0, "z": NaN}]}', r"directions\[0\]\.z is NaN"),
+        ('{"directions": [{"x": 0, "y": 0, "z": 1e999}]}', r"directions\[0\]\.z is the number 1e999"),
+        ('{"directions": [{"x": 0, "x": 1, "y": 0, "z": 1}]}', r"directions\[0\]\.x appears twice"),
+        ('{"notes": ' + "[" * 70 + "]" * 70 + "}", "notes is nested deeper than 64 levels"),
+    ],
+    ids=["nan", "beyond-double", "duplicate-key", "nesting"],
+)
+def test_dome_files_that_python_accepts_but_are_not_json(text, message):
+    with pytest.raises(CalibrationFileError, match=rf"^x\.dome: not valid JSON \({message}"):
+        parse_dome(text, source="x.dome")
+
+
+def test_a_dome_file_with_a_byte_order_mark_reads(tmp_path):
+    assert len(parse_dome('\ufeff{"directions": [{"x": 0, "y": 0, "z": 1}]}')) == 1
+
+
+def test_a_profile_that_is_not_utf8_names_the_file(tmp_path):
+    path = tmp_path / "dome.json"
+    path.write_bytes(b'{"format": "rtiflow-dome-profile", "dome": "Salle \xe9"}')
+    with pytest.raises(CalibrationFileError, match=r"dome\.json: cannot read it \(not UTF-8 text: byte 0xe9"):
+        read_profile(path)
+
+
+# ----------------------------------------------------------------------------- image stacks, from their headers
+
+
+def _png(path, image):
+    import cv2
+
+    assert cv2.imwrite(str(path), image)
+    return path
+
+
+def test_image_stack_headers_one_size_one_kind_and_the_pixel_limit(tmp_path, monkeypatch):
+    from calib.errors import ImageReadError
+    from calib.io import ImageStack
+    from formats.images import MAX_PIXELS_ENV
+
+    a = _png(tmp_path / "a.png", np.zeros((4, 6, 3), np.uint8))
+    b = _png(tmp_path / "b.png", np.zeros((4, 6, 3), np.uint8))
+    ImageStack([a, b]).check_headers()
+    grey = _png(tmp_path / "g.png", np.zeros((4, 6), np.uint8))
+    with pytest.raises(ImageReadError, match=r"g.png: 8-bit grey image but a.png is 8-bit colour: all frames must be of one kind"):
+        ImageStack([a, grey]).check_headers()
+    deep = _png(tmp_path / "d.png", np.zeros((4, 6, 3), np.uint16))
+    with pytest.raises(ImageReadError, match=r"d.png: 16-bit colour image but a.png is 8-bit colour"):
+        ImageStack([a, deep]).check_headers()
+    small = _png(tmp_path / "s.png", np.zeros((3, 6, 3), np.uint8))
+    with pytest.raises(ImageReadError, match=r"s.png: image is 6x3 but a.png is 6x4: all frames must have one size"):
+        ImageStack([a, small]).check_headers()
+    monkeypatch.setenv(MAX_PIXELS_ENV, "20")
+    with pytest.raises(ImageReadError, match=r"a.png: image claims 6x4 pixels"):
+        ImageStack([a]).check_headers()
+
+
+def test_the_frame_reader_checks_an_image_stack_before_its_first_decode(tmp_path):
+    from calib.errors import CalibrationError
+    from calib.frames import FrameReader
+    from calib.io import ImageStack
+
+    a = _png(tmp_path / "a.png", np.zeros((4, 6, 3), np.uint8))
+    (tmp_path / "b.png").write_bytes(b"")
+    stack = ImageStack([a, tmp_path / "b.png"])
+    reader = FrameReader(stack, tuple(stack.names), total=2)
+    with pytest.raises(CalibrationError, match=r"b.png: empty or truncated file"):
+        reader.read(0)  # frame 0 is fine: the headers of all are checked first

@@ -38,7 +38,7 @@ def no_leaks():
     running_before = set(simulator.RUNNING)
     fds_before = _open_fds()
     yield
-    deadline = time.monotonic() + 2.0
+    deadline = time.monotonic() + 60.0  # an upper bound: a clean test passes at once
     while (_ours() or _open_fds() > fds_before) and time.monotonic() < deadline:
         time.sleep(0.02)
     assert not _ours(), f"threads left running: {_ours()}"

@@ -1,6 +1,7 @@
 """The simulated camera: real DNGs that LibRaw reads back, the lit scene in them, its faults."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -53,11 +54,13 @@ def test_the_frame_shows_the_lit_led(tmp_path):
 
 def test_shots_become_files_after_a_delay(tmp_path):
     with SimulatedCamera(tmp_path, leds=LEDS, size=(64, 48), delay_s=(0.05, 0.05)) as cam:
+        shot_at = time.time()
         cam.trigger({1: 255}, 10)
         cam.trigger({2: 255}, 10)
-        assert list(tmp_path.iterdir()) == []  # not yet: the camera takes its time
-        files = cam.wait_idle(timeout=10)
+        files = cam.wait_idle(timeout=60)
     assert [p.name for p in files] == ["IMG_0001.DNG", "IMG_0002.DNG"]
+    # not at once: the camera takes its time (10 ms pulse, then 50 ms), however fast the machine
+    assert all(p.stat().st_mtime >= shot_at + 0.06 - 0.01 for p in files)  # coarse mtimes
     assert all(tiff_complete(p.read_bytes()) for p in files)
     again = SimulatedCamera(tmp_path, leds=LEDS, size=(64, 48))
     assert again._counter == 2  # a restarted camera continues the numbering: no file replaced
@@ -74,7 +77,7 @@ def test_camera_faults(tmp_path, fault, check):
     with SimulatedCamera(tmp_path, leds=LEDS, size=(64, 48), faults=[fault], rates={fault: 1.0},
                          late_s=0.3) as cam:
         cam.trigger({1: 255}, 5)
-        files = cam.wait_idle(timeout=10)
+        files = cam.wait_idle(timeout=60)
     assert check(files, cam), files
     assert [e["fault"] for e in cam.fault_log] == [fault]
 

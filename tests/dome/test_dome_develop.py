@@ -1,6 +1,7 @@
 """Development: linear and stack-consistent, dark frame, flat field, clipped counts, outputs."""
 
 import json
+import os
 
 import cv2
 import numpy as np
@@ -191,3 +192,160 @@ def test_develop_frames_in_parts_matches_develop_session(tmp_path):
     with pytest.raises(SessionError, match=r"no frame for LEDs \[7\]"):
         develop_frames(folder, [1, 7], out_dir=tmp_path / "x", wb=wb)
     assert not (tmp_path / "x").exists()  # checked before anything is written
+
+
+def journaled_session(tmp_path, frames: dict, **kwargs):
+    """:func:`make_session` with every frame journaled (led, file, sha256), as a capture does."""
+    import hashlib
+
+    from dome.session import Journal
+
+    folder = make_session(tmp_path, frames, **kwargs)
+    with Journal(folder) as journal:
+        for path in sorted((folder / "raw").iterdir()):
+            sha = hashlib.sha256(path.read_bytes()).hexdigest()
+            if path.stem == "dark":
+                journal.append("dark-frame", file=f"raw/{path.name}", sha256=sha)
+            else:
+                journal.append("frame", led=int(path.stem[4:]), file=f"raw/{path.name}", sha256=sha)
+    return folder
+
+
+OTHER_STEPS = {"lights.lp": b"2\nled-001.png 0 0 1\nled-002.png 0.5 0 0.866\n",
+               "calib.json": b'{"spheres": [], "rejected": []}\n',
+               "calib-contact.png": cv2.imencode(".png", np.zeros((8, 8, 3), np.uint8))[1].tobytes()}
+
+
+def test_developing_again_keeps_the_files_of_the_other_steps(tmp_path):
+    folder = journaled_session(tmp_path, {"led-001": {1: 255}, "led-002": {2: 255}})
+    develop_session(folder)
+    for name, data in OTHER_STEPS.items():
+        (folder / "developed" / name).write_bytes(data)
+    frame = (folder / "developed" / "led-001.png").read_bytes()
+    develop_session(folder, workers=1)
+    for name, data in OTHER_STEPS.items():
+        assert (folder / "developed" / name).read_bytes() == data, name  # byte for byte
+    assert (folder / "developed" / "led-001.png").read_bytes() == frame  # the same development
+    assert sorted(p.name for p in folder.iterdir()) == ["developed", "journal.jsonl", "raw",
+                                                        "session.json"]
+
+
+def test_developing_again_without_an_atomic_exchange_keeps_them_too(tmp_path, monkeypatch):
+    import dome.developed
+
+    monkeypatch.setattr(dome.developed, "_exchange", lambda a, b: False)  # two renames instead
+    folder = journaled_session(tmp_path, {"led-001": {1: 255}})
+    develop_session(folder)
+    (folder / "developed" / "lights.lp").write_bytes(OTHER_STEPS["lights.lp"])
+    develop_session(folder, fmt="tiff")
+    assert sorted(p.name for p in (folder / "developed").iterdir()) == \
+        ["led-001.tiff", "lights.lp", "previews"]
+    assert not [p for p in folder.iterdir() if p.name.startswith(".")]
+
+
+def test_a_develop_that_fails_midway_leaves_the_old_folder_whole(tmp_path, monkeypatch):
+    import dome.develop
+
+    folder = journaled_session(tmp_path, {f"led-00{i}": {i: 255} for i in (1, 2, 3)})
+    develop_session(folder)
+    (folder / "developed" / "calib.json").write_bytes(OTHER_STEPS["calib.json"])
+    before = {p.relative_to(folder).as_posix(): p.read_bytes()
+              for p in (folder / "developed").rglob("*") if p.is_file()}
+    real = dome.develop._write
+    calls = []
+
+    def dies_on_the_third_file(path, rgb):  # a crash (power cut, kill) part-way through
+        calls.append(path)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        real(path, rgb)
+
+    monkeypatch.setattr(dome.develop, "_write", dies_on_the_third_file)
+    with pytest.raises(KeyboardInterrupt):
+        develop_session(folder, workers=1, fmt="tiff")
+    after = {p.relative_to(folder).as_posix(): p.read_bytes()
+             for p in (folder / "developed").rglob("*") if p.is_file()}
+    assert after == before
+    assert not [p for p in folder.iterdir() if p.name.startswith(".")]
+
+
+def test_the_hidden_folder_of_a_killed_develop_is_removed_by_the_next(tmp_path):
+    import subprocess
+    import sys
+
+    folder = journaled_session(tmp_path, {"led-001": {1: 255}})
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = folder / f".developed.{dead.pid}-0123abcd.tmp"
+    stale.mkdir()
+    (stale / "led-001.png").write_bytes(b"half")
+    alive = folder / f".developed.{os.getpid()}-0123abcd.tmp"  # a develop still running
+    alive.mkdir()
+    develop_session(folder)
+    assert not stale.exists() and alive.exists()
+
+
+def test_a_frame_changed_after_the_capture_is_refused(tmp_path):
+    folder = journaled_session(tmp_path, {"led-001": {1: 255}, "led-002": {2: 255}, "dark": {}})
+    develop_session(folder)
+    old = {p.name: p.read_bytes() for p in (folder / "developed").glob("*.png")}
+    for name in ("led-002.dng", "dark.dng"):
+        path = folder / "raw" / name
+        good = path.read_bytes()
+        path.write_bytes(good[:-64] + bytes(64))  # the last rows zeroed: LibRaw reads it fine
+        with pytest.raises(DevelopError, match=rf"{name}: its sha256 no longer matches the journal"):
+            develop_session(folder)
+        path.write_bytes(good)
+    (folder / "raw" / "led-002.dng").unlink()
+    with pytest.raises(DevelopError, match=r"led-002\.dng: missing, but the journal records it"):
+        develop_session(folder)
+    assert {p.name: p.read_bytes() for p in (folder / "developed").glob("*.png")} == old
+
+
+def test_a_raw_header_claiming_a_giant_image_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    import struct
+
+    from dome.frames import FrameError, inspect_frame
+    from formats.images import MAX_PIXELS_ENV
+
+    data = bytearray(encode_dng(np.full((48, 64), 1000, np.uint16), black=256, white=4095))
+    (ifd,) = struct.unpack_from("<I", data, 4)
+    for i in range(struct.unpack_from("<H", data, ifd)[0]):
+        at = ifd + 2 + 12 * i
+        tag, kind = struct.unpack_from("<HH", data, at)
+        if tag in (256, 257, 322, 323):
+            struct.pack_into("<H" if kind == 3 else "<I", data, at + 8, 20000)
+    path = tmp_path / "led-001.dng"
+    path.write_bytes(bytes(data))
+    with pytest.raises(DevelopError, match=r"led-001\.dng: RAW header claims 20000x20000 pixels"):
+        develop_frame(path)
+    with pytest.raises(FrameError, match="20000x20000") as error:
+        inspect_frame(path)
+    assert error.value.reason == "size"
+    monkeypatch.setenv(MAX_PIXELS_ENV, "1000")  # the limit is formats.images.max_pixels()
+    small = tmp_path / "led-002.dng"
+    small.write_bytes(encode_dng(np.full((48, 64), 1000, np.uint16), black=256, white=4095))
+    with pytest.raises(DevelopError, match="64x48 pixels"):
+        develop_frame(small)
+
+
+@pytest.mark.parametrize("wb", [[float("nan"), 1, 1, 1], [float("inf"), 1, 1, 1], [1, 1, 1e9, 1],
+                                [1, 0, 1, 1], ["x", 1, 1, 1]])
+def test_white_balance_must_be_finite_and_positive(tmp_path, wb):
+    folder = make_session(tmp_path, {"led-001": {1: 255}})
+    with pytest.raises(ValueError, match="wb must be 4 positive multipliers"):
+        develop_session(folder, wb=wb)
+    assert not (folder / "developed").exists()
+
+
+def test_developed_that_is_a_file_or_two_frames_of_one_led_are_refused(tmp_path):
+    folder = make_session(tmp_path, {"led-001": {1: 255}})
+    (folder / "developed").write_text("not a folder")
+    with pytest.raises(DevelopError, match="developed is a file, not a folder"):
+        develop_session(folder)
+    assert (folder / "developed").read_text() == "not a folder"
+    (folder / "developed").unlink()
+    cv2.imwrite(str(folder / "raw" / "led-001.png"), np.zeros((8, 8, 3), np.uint8))
+    with pytest.raises(DevelopError, match="two frames for LED 1, led-001.dng and led-001.png"):
+        develop_session(folder)
+    assert not (folder / "developed").exists()

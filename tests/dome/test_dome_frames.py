@@ -1,7 +1,7 @@
 """Frame verification and the hot folder: partial, truncated, wrong-size and duplicate files."""
 
-import threading
 import time
+import types
 
 import cv2
 import numpy as np
@@ -54,26 +54,44 @@ def test_jpeg_tiff_png_frames(tmp_path):
     assert inspect_frame(tmp_path / "f.png").sha256 != inspect_frame(tmp_path / "f.tif").sha256
 
 
-def test_hot_folder_waits_for_a_file_to_stop_growing(tmp_path):
+class FakeClock:
+    """``time.monotonic`` for :mod:`dome.hotfolder`, moved on by the test, never by the machine."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def __call__(self):
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    import dome.hotfolder
+
+    fake = FakeClock()
+    monkeypatch.setattr(dome.hotfolder, "time", types.SimpleNamespace(monotonic=fake, sleep=time.sleep))
+    return fake
+
+
+def test_hot_folder_waits_for_a_file_to_stop_growing(tmp_path, clock):
     (tmp_path / "IMG_0001.DNG").write_bytes(b"old")
     hot = HotFolder(tmp_path, settle_s=0.15, poll_s=0.01)
     assert hot.snapshot() == 1
     data = dng()
-
-    def slow_copy():
-        with open(tmp_path / "IMG_0002.DNG", "wb") as f:
-            for i in range(0, len(data), 2000):
-                f.write(data[i:i + 2000])
-                f.flush()
-                time.sleep(0.05)
-
-    writer = threading.Thread(target=slow_copy)
-    writer.start()
-    files = hot.wait(timeout=5)
-    writer.join()
+    path = tmp_path / "IMG_0002.DNG"
+    with open(path, "wb") as f:  # a copy in 2000-byte steps, 0.1 s apart on the hot folder's clock
+        for i in range(0, len(data), 2000):
+            f.write(data[i:i + 2000])
+            f.flush()
+            assert hot.poll() == [] and hot.pending() == 1  # still changing: never reported
+            clock.now += 0.1
+    assert hot.poll() == []  # complete, but not yet still for settle_s
+    clock.now += 0.1
+    files = hot.poll()
     assert [p.name for p in files] == ["IMG_0002.DNG"]
     assert files[0].read_bytes() == data  # reported only when complete
-    assert hot.wait(timeout=0.2) == []
+    clock.now += 1.0
+    assert hot.poll() == [] and hot.pending() == 0
 
 
 def test_hot_folder_ignores_hidden_and_foreign_files_and_sees_subfolders(tmp_path):
@@ -85,9 +103,17 @@ def test_hot_folder_ignores_hidden_and_foreign_files_and_sees_subfolders(tmp_pat
     (tmp_path / "DCIM" / "100CANON").mkdir(parents=True)
     (tmp_path / "DCIM" / "100CANON" / "IMG_0004.CR2").write_bytes(b"raw")
     ticks = []
-    files = hot.wait(timeout=1, tick=lambda: ticks.append(1), tick_every=0.01)
-    assert [p.name for p in files] == ["IMG_0004.CR2"]
-    assert hot.wait(timeout=0.1, tick=lambda: ticks.append(1), tick_every=0.02) == [] and ticks
+    files = hot.wait(timeout=60, tick=lambda: ticks.append(1), tick_every=0.01)
+    assert [p.name for p in files] == ["IMG_0004.CR2"]  # at once, long before the timeout
+
+    class Ticked(Exception):
+        pass
+
+    def tick():  # the keepalive runs while nothing new comes (the wait ends by it, not by time)
+        raise Ticked
+
+    with pytest.raises(Ticked):
+        hot.wait(timeout=60, tick=tick, tick_every=0.02)
 
 
 def test_a_file_that_changes_after_it_was_reported_is_reported_again(tmp_path):
@@ -96,8 +122,7 @@ def test_a_file_that_changes_after_it_was_reported_is_reported_again(tmp_path):
     path = tmp_path / "IMG_0005.DNG"
     path.write_bytes(b"half")
     assert hot.poll() == [path]
-    time.sleep(0.01)
-    path.write_bytes(b"half and the rest")
+    path.write_bytes(b"half and the rest")  # another size: changed, whatever the clock says
     assert hot.poll() == [path]
 
 

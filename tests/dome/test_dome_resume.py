@@ -45,7 +45,7 @@ def kill_mid_capture(out: Path, kill_after_lines: int, *, faults: str = "") -> P
             time.sleep(0.005)
         os.kill(child.pid, signal.SIGKILL)
     finally:
-        child.wait(timeout=10)
+        child.wait(timeout=60)
         child.stdout.close()
     for event in read_journal(folder):  # the killed child could not remove its pty folder
         if event["event"] == "run-start":
@@ -76,7 +76,8 @@ def test_kill_at_a_random_step_then_resume(tmp_path, seed, capsys):
 
 
 CONFIG = SimulationConfig(camera_delay_s=(0.03, 0.06), reply_timeout_s=0.15, settle_s=0.05)
-SETTINGS = CONFIG.capture_settings(frame_timeout_s=0.5, drain_s=0.9, expected_size=(64, 48))
+# no faults: every file comes; the frame timeout is only an upper bound (a loaded machine)
+SETTINGS = CONFIG.capture_settings(frame_timeout_s=60.0, drain_s=0.9, expected_size=(64, 48))
 
 
 def test_crash_between_rename_and_journal_adopts_the_frame(tmp_path):
@@ -139,3 +140,76 @@ def test_frames_shot_after_a_resume_match_a_fresh_sessions(tmp_path):
     assert truth["seed"] == 7
     checks = check_simulated_session(resumed.session_dir)
     assert all(c.identified == c.led for c in checks)
+
+
+@pytest.fixture(scope="module")
+def killed_mid_record(tmp_path_factory):
+    """A real session's journal as a kill mid-append of its last frame record leaves it.
+
+    Returns ``(folder, prefix, record, led)``: the journal's bytes before that record, the
+    record's line (newline included) and its LED; raw/ holds the frame (it is stored first).
+    """
+    result = simulate_capture(tmp_path_factory.mktemp("torn"), leds=3, size=(64, 48),
+                              config=CONFIG, settings=SETTINGS)
+    folder = result.session_dir
+    data = (folder / "journal.jsonl").read_bytes()
+    start = data.rindex(b'{"t"', 0, data.rindex(b'"event":"frame"'))
+    end = data.index(b"\n", start) + 1
+    led = json.loads(data[start:end])["led"]
+    return folder, data[:start], data[start:end], led
+
+
+def test_a_kill_at_every_byte_of_a_record_leaves_a_journal_that_opens_and_reads(
+        tmp_path, killed_mid_record):
+    from dome.session import Journal, journal_records
+
+    source, prefix, record, led = killed_mid_record
+    folder = tmp_path / "s"
+    shutil.copytree(source, folder)
+    before = [e["event"] for e in read_journal(source)][: prefix.count(b"\n")]
+    for k in range(len(record) + 1):  # the kill lands after k bytes of the record
+        for torn in folder.glob("journal.jsonl.torn-*"):
+            torn.unlink()
+        (folder / "journal.jsonl").write_bytes(prefix + record[:k])
+        whole = k >= len(record) - 1  # the record is all there (its newline may be missing)
+        with Journal(folder) as journal:
+            journal.append("probe", k=k)
+        data = (folder / "journal.jsonl").read_bytes()
+        assert data.endswith(b"\n") and data.startswith(prefix), k
+        events = [e for _, e in journal_records(folder)]  # every line a record, none skipped
+        assert len(events) == data.count(b"\n"), k
+        names = [e["event"] for e in events]
+        torn_files = sorted(folder.glob("journal.jsonl.torn-*"))
+        if whole or k == 0:
+            assert torn_files == [] and names == before + ["frame"] * whole + ["probe"], k
+        else:
+            assert [p.name for p in torn_files] == ["journal.jsonl.torn-1"], k
+            assert torn_files[0].read_bytes() == record[:k], k  # the torn bytes are kept
+            assert names == before + ["journal-repaired", "probe"], k
+            assert events[-2]["torn_file"] == "journal.jsonl.torn-1" and events[-2]["bytes"] == k
+        progress = session_progress(folder)
+        assert (led in progress.done) == whole and (led in progress.unjournaled) == (not whole), k
+        assert progress.missing == [] and progress.changed == {}
+
+
+@pytest.mark.parametrize("where", ["start", "one byte", "middle", "all but the newline", "whole"])
+def test_a_session_killed_mid_record_resumes(tmp_path, killed_mid_record, where):
+    source, prefix, record, led = killed_mid_record
+    k = {"start": 0, "one byte": 1, "middle": len(record) // 2,
+         "all but the newline": len(record) - 1, "whole": len(record)}[where]
+    folder = tmp_path / "s"
+    shutil.copytree(source, folder)
+    (folder / "journal.jsonl").write_bytes(prefix + record[:k])
+    frames = {p.name: p.read_bytes() for p in (folder / "raw").glob("led-*")}
+    result = simulate_capture(session_dir=folder)
+    assert result.state == "complete" and result.counts["shots"] == 0 and result.captured == []
+    assert {p.name: p.read_bytes() for p in (folder / "raw").glob("led-*")} == frames
+    events = read_journal(folder)  # reads cleanly after the resume
+    adopted = [e["led"] for e in events if e["event"] == "frame" and e.get("adopted")]
+    assert adopted == ([] if k >= len(record) - 1 else [led])
+    torn = sorted(p.name for p in folder.glob("journal.jsonl.torn-*"))
+    assert torn == ([] if k in (0, len(record) - 1, len(record)) else ["journal.jsonl.torn-1"])
+    if torn:
+        assert (folder / torn[0]).read_bytes() == record[:k]
+    assert simulate_capture(session_dir=folder).state == "complete"  # and again
+    assert read_journal(folder)[-1]["event"] == "run-end"

@@ -1,13 +1,22 @@
-"""The firmware simulator on a real pty, driven by the real driver through pyserial."""
+"""The firmware simulator on a real pty, driven by the real driver through pyserial.
+
+No test here depends on the machine's speed: each waits for an event (a stale reply seen, the
+cable out, the watchdog tripped), and the driver's timeouts either define the behaviour under
+test (a reply later than the timeout is resent) with retries enough for a loaded machine, or are
+generous upper bounds.
+"""
 
 import os
-import time
 
 import pytest
 
 from dome.driver import Dome
 from dome.errors import DomeDisconnectedError, DomeResetError
 from dome.simulator import Simulator
+from dome.testing import wait_until
+
+#: Resends before a timeout error: a starved simulator thread still answers within them.
+RETRIES = 50
 
 
 def test_the_device_path_is_a_real_tty():
@@ -24,7 +33,7 @@ def test_the_device_path_is_a_real_tty():
 def test_commands_reach_the_firmware_and_exit_switches_off():
     sim = Simulator(leds=12)
     with sim as path:
-        with Dome.open(path, timeout=0.3) as dome:
+        with Dome.open(path, timeout=5.0, ready_timeout=60) as dome:
             assert (dome.info.model, dome.info.n_leds) == ("RTIDOME-SIM", 12)
             assert "shutter" in dome.info.capabilities
             dome.led_on(7, level=33)
@@ -40,14 +49,14 @@ def test_lost_noisy_or_late_replies_never_fire_twice(kind):
     sim = Simulator(leds=4, on_shutter=lambda lit, ms: shots.append(lit), slow_s=0.5)
     events = []
     with sim as path:
-        with Dome.open(path, timeout=0.2, on_exchange=lambda e, l: events.append(e)) as dome:
+        with Dome.open(path, timeout=0.2, retries=RETRIES, ready_timeout=60,
+                       on_exchange=lambda e, l: events.append(e)) as dome:
             dome.led_on(1)
             for _ in range(4):  # garbage may leave the reply intact: inject a few times
                 sim.inject(kind)
                 dome.shutter(pulse_ms=10)
-            dome.ping()
-            time.sleep(0.6)
-            dome.ping()  # a late reply still in the line is skipped as stale
+            if kind == "slow-reply":  # the late replies still in the line are skipped as stale
+                wait_until(lambda: dome.ping() or "stale" in events, what="a stale late reply")
             status = dome.status()
     assert len(shots) == 4 and status.shots == 4
     assert sim.counts() == {kind: 4}
@@ -58,14 +67,14 @@ def test_lost_noisy_or_late_replies_never_fire_twice(kind):
 def test_reset_mid_run_is_seen_and_recovered():
     sim = Simulator(leds=4, boot_s=0.1)
     with sim as path:
-        with Dome.open(path, timeout=0.2) as dome:
+        with Dome.open(path, timeout=0.2, retries=RETRIES, ready_timeout=60) as dome:
             dome.set_watchdog(1500)
             dome.led_on(3)
             sim.inject("reset")
-            with pytest.raises(DomeResetError):
+            with pytest.raises(DomeResetError):  # the banner comes while ON 4 is resent
                 dome.led_on(4)
             assert dome.resets == 1
-            dome.recover(timeout=2)
+            dome.recover(timeout=60)
             status = dome.status()
             assert status.lit == {} and status.watchdog_ms == 1500  # re-applied by the driver
 
@@ -73,23 +82,24 @@ def test_reset_mid_run_is_seen_and_recovered():
 def test_the_reset_command_reboots():
     sim = Simulator(leds=4, boot_s=0.1)
     with sim as path:
-        with Dome.open(path, timeout=0.3) as dome:
+        with Dome.open(path, timeout=5.0, ready_timeout=60) as dome:
             dome.led_on(2)
-            assert dome.reset(ready_timeout=2).n_leds == 4
+            assert dome.reset(ready_timeout=60).n_leds == 4
             assert dome.status().lit == {} and sim.firmware.boots == 2
 
 
 def test_pulled_cable_and_back_on_the_same_path():
-    sim = Simulator(leds=4, unplug_s=0.8)
+    sim = Simulator(leds=4)
     with sim as path:
-        with Dome.open(path, timeout=0.2) as dome:
+        with Dome.open(path, timeout=0.2, retries=RETRIES, ready_timeout=60) as dome:
             dome.led_on(1)
-            sim.unplug(0.8)
-            time.sleep(0.1)
+            sim.unplug(3600)  # out until replug()
+            wait_until(lambda: not sim.plugged, what="the cable pulled")
             with pytest.raises(DomeDisconnectedError):
                 dome.ping()
             assert not os.path.exists(path)  # the device node is gone while unplugged
-            dome.reconnect(timeout=3)
+            sim.replug()
+            dome.reconnect(timeout=60)
             assert os.path.exists(path)
             assert dome.status().lit == {}  # a power cycle: everything off
             dome.led_on(2)
@@ -98,8 +108,8 @@ def test_pulled_cable_and_back_on_the_same_path():
 def test_unplug_fault_drawn_from_the_plan():
     sim = Simulator(leds=4, faults=["unplug"], rates={"unplug": 1.0}, limits={"unplug": 1}, unplug_s=0.2)
     with sim as path:
-        with Dome.open(path, timeout=0.2, ready_timeout=3) as dome:
-            dome.recover(timeout=3)
+        with Dome.open(path, timeout=0.2, retries=RETRIES, ready_timeout=60) as dome:
+            dome.recover(timeout=60)
             dome.ping()
     assert sim.counts() == {"unplug": 1}
 
@@ -107,9 +117,9 @@ def test_unplug_fault_drawn_from_the_plan():
 def test_watchdog_over_the_pty():
     sim = Simulator(leds=4)
     with sim as path:
-        with Dome.open(path, timeout=0.3, watchdog_ms=200) as dome:
+        with Dome.open(path, timeout=5.0, ready_timeout=60, watchdog_ms=200) as dome:
             dome.led_on(4)
-            time.sleep(0.45)
+            wait_until(lambda: sim.firmware.trips, what="the watchdog to trip")  # host silent
             status = dome.status()
     assert status.lit == {} and status.trips == 1
 
@@ -119,7 +129,7 @@ def test_dead_led_takes_commands_but_gives_no_light():
     sim = Simulator(leds=8, faults=["dead-led"], seed=5, on_shutter=lambda lit, ms: light.append(lit))
     (dead,) = sim.dead_leds
     with sim as path:
-        with Dome.open(path, timeout=0.3) as dome:
+        with Dome.open(path, timeout=5.0, ready_timeout=60) as dome:
             dome.led_on(dead)
             dome.shutter(pulse_ms=5)
             assert dome.status().lit == {dead: 255}

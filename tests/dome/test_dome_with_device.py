@@ -63,7 +63,7 @@ def test_firmware_refuses_out_of_range_arguments(dome_port):
     link = SerialTransport(dome_port)
     try:
         link.write(b"77 ON %d 255\n" % (n + 1))
-        deadline = time.monotonic() + 2
+        deadline = time.monotonic() + 60  # an upper bound: the reply ends the wait
         while time.monotonic() < deadline:
             line = link.read_line(b"\n", timeout=0.5)
             if line and line.startswith(b"77 "):

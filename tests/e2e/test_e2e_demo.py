@@ -94,7 +94,7 @@ def test_demo_leaves_no_server_behind(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--size", "10x10"], "--size: size must be between 16x16"),
+        (["--size", "10x10"], "--size: size must be even and at least 32x32"),
         (["--dask-workers", "0"], "--dask-workers: must be an integer >= 1, got 0"),
         (["--dask-address", "10.0.0.1"], "--dask-address: must look like tcp://HOST:PORT"),
         (["--holdout", "1"], "--holdout: must be 0 or at least 2"),

@@ -245,10 +245,18 @@ def _edit_info(folder: Path, change) -> None:
         (lambda f: _edit_info(f, lambda d: d.update(materials=[])), "info.json", "'materials'"),
         (lambda f: _edit_info(f, lambda d: d["lights"].pop()), "info.json", "not a multiple of 3"),
         (lambda f: _edit_info(f, lambda d: d.update(sigma=-1)), "info.json", "sigma must be a positive"),
+        (lambda f: _plane_claiming(f, 60000, 60000), "plane_1.jpg", "plane is 60000x60000, info.json says 56x40"),
+        (lambda f: _edit_info(f, lambda d: d.update(width=10**6)), "info.json", "width must be an integer from 1 to 65535"),
+        (lambda f: _edit_info(f, lambda d: d.update(sigma="wide")), "info.json", "sigma must be a positive number, got 'wide'"),
+        (lambda f: _edit_info(f, lambda d: d["materials"][0]["range"].__setitem__(0, 0.5)), "info.json",
+         "materials[0].range[0] must be a number from 1"),
+        (lambda f: (f / "info.json").write_text((f / "info.json").read_text().replace('"width": 56', '"width": NaN')),
+         "info.json", "width is NaN"),
     ],
     ids=["no-info", "bad-json", "not-object", "missing-plane", "corrupt-plane", "plane-size",
          "unknown-type", "basis-length", "basis-values", "colorspace", "no-width", "bias-length",
-         "no-range", "no-materials", "lights-length", "bad-sigma"],
+         "no-range", "no-materials", "lights-length", "bad-sigma", "plane-claims-more", "width-1e6",
+         "sigma-text", "range-below-1", "nan-literal"],
 )
 def test_malformed_bundles_raise_bundle_error_naming_the_file(tmp_path, breakage, names_file, message):
     folder = write_bundle(tmp_path / "b", builders.build("rbf", "mrgb", 9).bundle)
@@ -260,6 +268,16 @@ def test_malformed_bundles_raise_bundle_error_naming_the_file(tmp_path, breakage
     assert message in text
 
 
+def _plane_claiming(folder: Path, width: int, height: int) -> None:
+    """Patch plane_1.jpg's start-of-frame segment to claim ``width`` x ``height``: refused before decoding."""
+    data = (folder / "plane_1.jpg").read_bytes()
+    i = 2
+    while data[i + 1] not in (0xC0, 0xC1, 0xC2):
+        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+    patched = data[: i + 5] + height.to_bytes(2, "big") + width.to_bytes(2, "big") + data[i + 9 :]
+    (folder / "plane_1.jpg").write_bytes(patched)
+
+
 def _small_plane(folder: Path) -> None:
     from PIL import Image
 
@@ -269,7 +287,7 @@ def _small_plane(folder: Path) -> None:
 def test_format_info_rejects_non_finite_numbers():
     info = BundleInfo(type="ptm", colorspace="rgb", width=1, height=1, nplanes=9,
                       scale=np.full(9, np.nan), bias=np.zeros(9), lights=np.zeros((0, 3)))
-    with pytest.raises(ValueError, match="scale must be finite"):
+    with pytest.raises(ValueError, match=r"materials\[0\]\.scale\[0\] must be a finite number, got nan"):
         format_info(info)
 
 

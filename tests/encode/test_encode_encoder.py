@@ -109,7 +109,7 @@ def test_bundle_types_and_colorspaces(tmp_path):
         "lptm": ("ptm", "lrgb", 9),
         "hsh": ("hsh", "rgb", 27),
         "rbf": ("rbf", "mrgb", 18),
-        "bilinear": ("bilinear", "mrgb", 18),
+        "bilinear": ("bilinear", "mrgb", 12),
         "ycc": ("bilinear", "mycc", 18),
     }
     for method, (kind, space, planes) in expected.items():

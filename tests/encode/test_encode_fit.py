@@ -120,10 +120,10 @@ def test_fit_method_lptm_base_is_raw():
 def test_fit_method_records_how_widths_were_chosen():
     sample = RNG.uniform(20, 200, size=(300, len(LIGHTS), 3))
     given = fit_method(sample, LIGHTS, method="bilinear", planes=6, sigma=0.3, regularisation=0.2)
-    assert given.extra["prior"] == {"sigma": 0.3, "regularisation": 0.2, "chosen_by": "given"}
+    assert given.extra["prior"] == {"family": "gaussian", "sigma": 0.3, "regularisation": 0.2, "chosen_by": "given"}
     half = fit_method(sample, LIGHTS, method="bilinear", planes=6, sigma=0.3)
     assert half.extra["prior"]["sigma"] == 0.3 and half.extra["prior"]["chosen_by"] == "leave-one-light-out"
-    assert len(half.extra["prior"]["candidates"]) == 5
+    assert half.extra["prior"]["family"] == "gaussian" and len(half.extra["prior"]["candidates"]) == 5
     rbf = fit_method(sample, LIGHTS, method="ycc", planes=9, ycc_planes=(3, 3), ycc_base="rbf")
     assert rbf.info["type"] == "rbf" and rbf.info["colorspace"] == "mycc" and rbf.info["sigma"] > 0
 
@@ -135,3 +135,40 @@ def test_planar_projection_matches_pixel_major():
                       pca_projector(response_operator(len(LIGHTS), ycc=True), np.full((len(LIGHTS), 3), 9.0),
                                     RNG.normal(size=(4, len(LIGHTS), 3)))):
         np.testing.assert_allclose(projector.planar(band), projector(pixels), rtol=1e-4, atol=1e-3)
+
+
+def test_bilinear_default_is_the_kriging_prior_and_its_record_names_it():
+    import json
+
+    from encode.resample import resample_matrix
+
+    sample = RNG.uniform(20, 200, size=(300, len(LIGHTS), 3))
+    fitted = fit_method(sample, LIGHTS, method="bilinear", planes=6)
+    prior = fitted.extra["prior"]
+    assert fitted.info["resolution"] == 12
+    assert prior["family"] == "kriging" and prior["chosen_by"] == "leave-one-light-out"
+    assert prior["mean"] in ("none", "hsh4", "hsh9", "ptm") and prior["smoothing"] == 0.1
+    assert prior["length"] in (0.3, 0.45, 0.65, 0.9) and prior["noise"] in (0.1, 0.3, 1.0)
+    assert prior["regularisation"] in (0.1, 1.0)
+    best = prior["candidates"][0]  # [mean, length, noise, k, μ, LOO PSNR], best first, 8 kept
+    names = ("mean", "length", "noise", "regularisation", "smoothing")
+    assert len(prior["candidates"]) == 8 and best[:5] == [prior[k] for k in names]
+    assert best[5] == prior["loo_psnr"]
+    assert prior["candidate_columns"] == ["mean", "length", "noise", "regularisation", "smoothing", "loo_psnr"]
+    json.dumps(prior)  # what info.json's rtiflow.prior holds
+    # the projector resamples with the prior the record names
+    from encode.quantise import dequantise_basis
+
+    m = resample_matrix(LIGHTS, 12, mean=prior["mean"], length=prior["length"], noise=prior["noise"],
+                        regularisation=prior["regularisation"], smoothing=prior["smoothing"])
+    expected = pca_projector(response_operator(len(LIGHTS), resample=m),
+                             *dequantise_basis(fitted.info["basis"], fitted.info["range"]))
+    np.testing.assert_allclose(fitted.projector.matrix, expected.matrix, rtol=1e-5, atol=1e-6)
+    ref = fit_method(sample, LIGHTS, method="bilinear", planes=6, prior="gaussian", resolution=6)
+    assert ref.extra["prior"]["family"] == "gaussian" and "blend" in ref.extra["prior"]
+    fixed_k = fit_method(sample, LIGHTS, method="bilinear", planes=6, regularisation=0.3)
+    assert fixed_k.extra["prior"]["family"] == "kriging" and fixed_k.extra["prior"]["regularisation"] == 0.3
+    ycc = fit_method(sample, LIGHTS, method="ycc", planes=9, ycc_planes=(3, 3))
+    assert ycc.extra["prior"]["family"] == "kriging"
+    with pytest.raises(ValueError, match="prior must be one of kriging, gaussian"):
+        fit_method(sample, LIGHTS, method="bilinear", planes=6, prior="cubic")

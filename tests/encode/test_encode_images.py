@@ -9,8 +9,10 @@ from PIL import Image
 
 from formats.colour import srgb_encode
 from encode.errors import InputError
+from encode.images import check_images as check_stack
 from encode.images import list_images, match_images, read_image, read_image_uint8
-from encode.probe import ImageHeader, check_images, probe_image
+from encode.images import ImageHeader, check_images, probe_image
+from formats.images import MAX_PIXELS_ENV
 
 
 def save(path, rgb):
@@ -95,7 +97,7 @@ def test_broken_files_name_the_file(tmp_path, rgb8):
         read_image(tmp_path / "cut.jpg")
     png = save(tmp_path / "full.png", rgb8).read_bytes()
     (tmp_path / "bad.png").write_bytes(png[:40] + b"\0" * 30)
-    with pytest.raises(InputError, match="bad.png: corrupt or unreadable"):
+    with pytest.raises(InputError, match="bad.png: (truncated or )?corrupt"):
         read_image(tmp_path / "bad.png")
 
 
@@ -108,6 +110,29 @@ def test_check_images_finds_the_odd_one(tmp_path, rgb8):
         check_images([a, b])
     with pytest.raises(InputError, match="c.png: 16-bit image but a.png is 8-bit"):
         check_images([a, c])
+
+
+def test_the_stack_check_takes_one_kind_and_the_pixel_limit(tmp_path, rgb8, monkeypatch):
+    """encode.images.check_images: the encoder's check, from headers alone."""
+    a = save(tmp_path / "a.png", rgb8)
+    rgba = save(tmp_path / "rgba.png", np.dstack([rgb8, np.full(rgb8.shape[:2], 255, np.uint8)]))
+    grey = save(tmp_path / "g.png", rgb8[..., 0])
+    assert check_stack([a, rgba]) == ImageHeader(7, 6, 8)  # alpha is dropped: RGBA is colour
+    assert check_stack([grey, grey]) == ImageHeader(7, 6, 8)  # an all-grey stack is fine
+    with pytest.raises(InputError, match=r"g.png: grey image but a.png is colour; all images must be colour, or all grey"):
+        check_stack([a, grey])
+    with pytest.raises(InputError, match=r"a.png: colour image but g.png is grey"):
+        check_stack([grey, a])
+    small = save(tmp_path / "small.png", rgb8[:5, :, 0])
+    with pytest.raises(InputError, match=r"small.png: image is 7x5 but a.png is 7x6"):
+        check_stack([a, small])  # a size mismatch is named as such, not as a kind
+    monkeypatch.setenv(MAX_PIXELS_ENV, "41")
+    with pytest.raises(InputError, match=rf"a.png: image claims 7x6 pixels .* over the limit .*{MAX_PIXELS_ENV}"):
+        check_stack([a])
+    (tmp_path / "note.png").write_text("not an image, whatever its name")
+    monkeypatch.delenv(MAX_PIXELS_ENV)
+    with pytest.raises(InputError, match="note.png: not a JPEG, PNG or TIFF image"):
+        check_stack([a, tmp_path / "note.png"])
 
 
 def test_jpeg_header_through_pillow(tmp_path):
@@ -158,17 +183,23 @@ def test_sorted_fallback_says_so(tmp_path):
     [
         (["a.jpg", "b.jpg"], ["a.jpg", "b.jpg"], [[0, 0, 1], [0, 0, 0]], r"light 2 \(b.jpg\) is a zero"),
         (["a.jpg"], ["a.jpg", "b.jpg"], [[0, 0, 1], [0, 1, 1]], "b.jpg: image listed in dirs.lp not found"),
-        (["a.jpg", "b.jpg", "z.jpg"], ["a.jpg", "b.jpg"], [[0, 0, 1], [0, 1, 1]], r"not in dirs.lp: z.jpg"),
         (["x.jpg"], ["p.jpg", "q.jpg"], [[0, 0, 1], [0, 1, 1]], "lists 2 lights but .* holds 1 images"),
         ([], ["p.jpg"], [[0, 0, 1]], "no images"),
         (["a.jpg"], ["a.jpg", "A.JPG"], [[0, 0, 1], [0, 1, 1]], "name the same image"),
     ],
-    ids=["zero-vector", "missing", "extra", "count", "empty", "duplicate"],
+    ids=["zero-vector", "missing", "count", "empty", "duplicate"],
 )
 def test_match_errors(tmp_path, files, names, vectors, message):
     touch(tmp_path / "in", *files)
     with pytest.raises(InputError, match=message):
         match_images(tmp_path / "in", names, vectors, source="dirs.lp")
+
+
+def test_images_the_light_file_does_not_name_are_left_out_with_a_note(tmp_path):
+    touch(tmp_path / "in", "a.jpg", "b.jpg", "z.jpg")
+    matched = match_images(tmp_path / "in", ["b.jpg", "a.jpg"], [[0, 0, 1], [0, 1, 1]], source="dirs.lp")
+    assert [p.name for p in matched.paths] == ["b.jpg", "a.jpg"]
+    assert "not in dirs.lp and are left out: z.jpg" in matched.note
 
 
 def test_bgr_order_for_the_stack(tmp_path, rgb8):

@@ -21,9 +21,10 @@ from encode.options import (
 
 def test_defaults():
     options = EncodeOptions()
-    assert options == EncodeOptions(method="rbf", planes=18, quality=95, resolution=8, workers=2)
-    assert (options.method, options.planes, options.ycc_planes, options.quality) == ("rbf", 18, None, 95)
-    assert (options.sigma, options.regularisation, options.resolution, options.holdout) == (None, None, 8, None)
+    assert options == EncodeOptions(method="bilinear", planes=12, quality=None, resolution=12, workers=2)
+    assert (options.method, options.planes, options.ycc_planes, options.quality) == ("bilinear", 12, None, None)
+    assert (options.target_kb, options.target_psnr) == (None, None)
+    assert (options.sigma, options.regularisation, options.resolution, options.holdout) == (None, None, 12, None)
     assert (options.space, options.colorprofile, options.sample_budget) == ("auto", "sRGB", DEFAULT_SAMPLE_BUDGET)
     assert (options.workers, options.ycc_base, options.warnings) == (2, YCC_BASE, ())
     # the class attributes are the defaults the command line and the pipeline settings read
@@ -72,7 +73,7 @@ def test_frozen():
     options = EncodeOptions()
     with pytest.raises(dataclasses.FrozenInstanceError):
         options.quality = 80
-    assert dataclasses.replace(options, quality=80).quality == 80 and options.quality == 95
+    assert dataclasses.replace(options, quality=80).quality == 80 and options.quality is None
     assert "warnings" not in EncodeOptions.names()
 
 
@@ -115,7 +116,7 @@ def test_bad_options_name_the_option(options, option, message):
 
 def test_option_error_is_an_encode_error_and_a_value_error():
     with pytest.raises(ValueError, match="planes: rbf takes"):  # what callers of check_options caught
-        EncodeOptions(planes=7)
+        EncodeOptions(method="rbf", planes=7)
     exc = OptionError("quality", "quality must be an integer from 1 to 100, got 0")
     assert isinstance(exc, EncodeError) and isinstance(exc, ValueError)
     assert exc.renamed("--quality") == "--quality must be an integer from 1 to 100, got 0"

@@ -10,7 +10,7 @@ import encode.render as render_module
 from encode.bundle import read_bundle, write_bundle
 from encode.errors import BundleError
 from encode.quantise import dequantise_planes
-from encode.render import plane_weights, render, to_uint8
+from encode.render import normalise_light, plane_weights, render, to_uint8
 from encode.weights import adaptive_rbf_weights, octahedral_directions
 import encode_bundle_builders as builders  # tests/encode, on sys.path via conftest.py
 
@@ -133,11 +133,24 @@ def test_light_is_normalised():
     np.testing.assert_allclose(render(case.bundle, [1.0, 0.6, 1.6]), render(case.bundle, [0.5, 0.3, 0.8]), atol=1e-4)
 
 
+def test_a_huge_or_tiny_light_is_still_its_direction():
+    """The length is taken after scaling by the largest component: 1e308 does not overflow."""
+    case = builders.build("hsh", "rgb", 12)
+    expected = render(case.bundle, [0.5, 0.3, 0.8])
+    np.testing.assert_allclose(render(case.bundle, [5e307, 3e307, 8e307]), expected, atol=1e-4)
+    np.testing.assert_allclose(render(case.bundle, [5e-8, 3e-8, 8e-8]), expected, atol=1e-4)
+    assert normalise_light([1e308, 1e308, 1e308]) == pytest.approx([3 ** -0.5] * 3)
+
+
 @pytest.mark.parametrize(
     "kwargs, light, match",
     [
         ({}, [0, 0, 0], "zero vector"),
+        ({}, [1e-12, 0, 0], "zero vector"),
         ({}, [0, 1], "3 finite"),
+        ({}, [np.nan, 0, 1], "3 finite"),
+        ({}, [0, -np.inf, 1], "3 finite"),
+        ({}, ["up", 0, 1], "3 finite"),
         ({"rbf_kernel": "gauss"}, [0, 0, 1], "rbf_kernel"),
         ({"region": (slice(3, 3), slice(None))}, [0, 0, 1], "region"),
     ],

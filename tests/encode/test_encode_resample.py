@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 
 from encode.resample import (
+    KRIGING_MEAN_RIDGE,
     PRIOR_CUTOFF,
     blended_prior,
+    corrected_prior,
     grid_laplacian,
     hsh_prior_matrix,
+    kriging_kernel,
+    kriging_prior,
+    kriging_weights,
     polynomial_terms,
     prior_matrix,
     resample,
@@ -130,3 +135,83 @@ def test_smoothing_makes_the_correction_to_the_prior_smoother():
 def test_bad_prior_shape(kw, match):
     with pytest.raises(ValueError, match=match):
         resample_matrix(lights(), 8, sigma=0.2, regularisation=0.1, **kw)
+
+
+# ---- the kriging prior ---------------------------------------------------------------------------
+
+
+def directions(n, seed):
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 0.2
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def test_kriging_prior_is_the_universal_kriging_formula():
+    ell, nodes = lights(30), octahedral_directions(6)
+    k = np.exp(-((ell[:, None] - ell[None]) ** 2).sum(-1) / 0.45**2) + 0.3 * np.eye(30)
+    k_xl = np.exp(-((nodes[:, None] - ell[None]) ** 2).sum(-1) / 0.45**2)
+    np.testing.assert_allclose(kriging_kernel(nodes, ell, 0.45), k_xl, atol=1e-12)
+    k_inv = np.linalg.inv(k)
+    np.testing.assert_allclose(kriging_prior(ell, 6, length=0.45, noise=0.3), k_xl @ k_inv, atol=1e-9)
+    h, h_x = polynomial_terms(ell, "hsh4"), polynomial_terms(nodes, "hsh4")
+    s = np.linalg.inv(h.T @ k_inv @ h + KRIGING_MEAN_RIDGE * np.eye(4)) @ h.T @ k_inv
+    expected = h_x @ s + k_xl @ k_inv @ (np.eye(30) - h @ s)
+    np.testing.assert_allclose(kriging_prior(ell, 6, length=0.45, noise=0.3, mean="hsh4"), expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("mean", ["none", "hsh4"])
+def test_kriging_interpolates_the_fit_lights_as_the_nugget_and_k_vanish(mean):
+    ell = lights(30)
+    np.testing.assert_allclose(kriging_weights(ell, ell, length=0.45, noise=1e-9, mean=mean), np.eye(30), atol=1e-5)
+    b = np.random.default_rng(3).uniform(0, 255, size=30)
+    m = resample_matrix(ell, 12, length=0.45, noise=1e-9, mean=mean, regularisation=1e-9)
+    np.testing.assert_allclose(bilinear_weights(ell, 12) @ m @ b, b, atol=1e-3)
+    # a nugget smooths: the prior no longer passes through the samples
+    assert np.abs(kriging_weights(ell, ell, length=0.45, noise=0.3, mean=mean) @ b - b).max() > 1.0
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.1, 1.0])
+def test_kriging_with_an_hsh4_mean_reproduces_hsh4_responses_at_any_direction(noise):
+    ell, query = lights(30), directions(50, seed=4)
+    coeffs = np.array([300.0, 40.0, -25.0, 60.0])
+    samples = polynomial_terms(ell, "hsh4") @ coeffs
+    truth = polynomial_terms(query, "hsh4") @ coeffs
+    w = kriging_weights(query, ell, length=0.45, noise=noise, mean="hsh4")
+    np.testing.assert_allclose(w @ samples, truth, atol=1e-4)
+    np.testing.assert_allclose(kriging_prior(ell, 12, length=0.9, noise=noise, mean="hsh4").sum(axis=1), 1.0, atol=1e-6)
+    # without the mean the same response is only approximated
+    assert np.abs(kriging_weights(query, ell, length=0.45, noise=noise) @ samples - truth).max() > 1.0
+
+
+def test_large_regularisation_tends_to_the_kriging_prior():
+    ell = lights()
+    loose = resample_matrix(ell, 8, length=0.45, noise=0.1, mean="hsh4", regularisation=1e7)
+    np.testing.assert_allclose(loose, kriging_prior(ell, 8, length=0.45, noise=0.1, mean="hsh4"), atol=1e-4)
+
+
+def test_corrected_prior_is_the_tikhonov_step_of_either_family():
+    ell = lights()
+    gauss = resample_matrix(ell, 8, sigma=0.2, regularisation=0.1, smoothing=0.1)
+    np.testing.assert_allclose(corrected_prior(ell, 8, prior_matrix(ell, 8, sigma=0.2), regularisation=0.1,
+                                               smoothing=0.1), gauss, atol=1e-12)
+    krig = resample_matrix(ell, 8, length=0.3, noise=1.0, regularisation=1.0, smoothing=0.1)
+    np.testing.assert_allclose(corrected_prior(ell, 8, kriging_prior(ell, 8, length=0.3, noise=1.0),
+                                               regularisation=1.0, smoothing=0.1), krig, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"sigma": 0.2, "length": 0.45, "noise": 0.1}, "not both or neither"),
+        ({}, "not both or neither"),
+        ({"length": 0.45}, "needs noise"),
+        ({"length": 0.0, "noise": 0.1}, "length must be a positive number"),
+        ({"length": 0.45, "noise": -1.0}, "noise must be a number >= 0"),
+        ({"length": 0.45, "noise": 0.1, "mean": "hsh6"}, "mean must be one of none, hsh4, hsh9, ptm"),
+        ({"length": 0.45, "noise": 0.1, "smoothing": -1.0}, "smoothing"),
+    ],
+)
+def test_bad_kriging_parameters(kw, match):
+    with pytest.raises(ValueError, match=match):
+        resample_matrix(lights(), 8, regularisation=0.1, **kw)

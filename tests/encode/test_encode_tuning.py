@@ -7,12 +7,19 @@ import pytest
 
 from encode.resample import resample_matrix
 from encode.tuning import (
+    KRIGING_LENGTHS,
+    KRIGING_MEANS_SCANNED,
+    KRIGING_NOISES,
+    KRIGING_REGULARISATIONS,
+    KRIGING_SMOOTHINGS,
     Tuning,
     choose_bilinear_prior,
+    choose_kriging_prior,
     choose_rbf_sigma,
     choose_ridge,
     default_sigma,
     loo_bilinear_weights,
+    loo_kriging_weights,
     loo_psnr,
     loo_rbf_weights,
     loo_ridge_weights,
@@ -200,3 +207,75 @@ def test_ridge_is_zero_for_exact_polynomials_and_positive_for_sparse_noisy_light
     tuning = choose_ridge(hsh_weights(sparse), shaded, shaded)
     assert tuning.value[0] > 0
     assert tuning.psnr > dict(tuning.candidates)[0.0] + 1.0
+
+
+# ---- the kriging prior ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [
+        {"mean": "none", "length": 0.45, "noise": 0.1, "regularisation": 0.1, "smoothing": 0.1},
+        {"mean": "hsh4", "length": 0.3, "noise": 1.0, "regularisation": 1.0, "smoothing": 0.0},
+        {"mean": "hsh9", "length": 0.9, "noise": 0.3, "regularisation": 0.1, "smoothing": 0.1},
+    ],
+)
+def test_closed_form_loo_kriging_equals_refitting_without_each_light(shape):
+    ell = FIT[:24]
+    w = loo_kriging_weights(ell, 6, **shape)
+    assert np.all(np.diag(w) == 0)
+    for j in range(24):
+        others = np.delete(np.arange(24), j)
+        m = resample_matrix(ell[others], 6, **shape)
+        np.testing.assert_allclose(w[j, others], bilinear_weights(ell[j], 6)[0] @ m, atol=1e-9)
+
+
+def test_loo_kriging_with_a_mean_predicts_constants():
+    w = loo_kriging_weights(FIT, 12, mean="hsh4", length=0.45, noise=0.1, regularisation=0.1, smoothing=0.1)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-6)
+
+
+def test_kriging_search_picks_the_candidate_with_the_best_loo_psnr():
+    fit = shading(FIT, 150)
+    means, lengths, noises, regs = ("none", "hsh4"), (0.3, 0.9), (0.1, 1.0), (0.1, 1.0)
+    tuning = choose_kriging_prior(fit, FIT, 8, means=means, lengths=lengths, noises=noises, regularisations=regs)
+    assert len(tuning.candidates) == 2 * 2 * 2 * 2 and tuning.chosen_by == "leave-one-light-out"
+    scores = {}
+    for m in means:
+        for le in lengths:
+            for nu in noises:
+                for k in regs:
+                    w = loo_kriging_weights(FIT, 8, mean=m, length=le, noise=nu, regularisation=k, smoothing=0.1)
+                    scores[(m, le, nu, k, 0.1)] = loo_psnr(w, fit, fit)
+    for *value, psnr in tuning.candidates:
+        assert psnr == pytest.approx(scores[tuple(value)], abs=1e-4)
+    assert tuning.value == max(scores, key=scores.get) and tuning.psnr == pytest.approx(max(scores.values()), abs=1e-4)
+    summary = tuning.as_dict(top=3)
+    assert summary["candidates"][0][:5] == list(tuning.value) and isinstance(summary["candidates"][0][0], str)
+
+
+def test_default_kriging_search_and_its_gain_over_the_gaussian_prior_at_new_lights():
+    fit, test = shading(FIT, 200), shading(TEST, 200)
+    tuning = choose_kriging_prior(fit, FIT, 12)
+    assert len(tuning.candidates) == (len(KRIGING_MEANS_SCANNED) * len(KRIGING_LENGTHS) * len(KRIGING_NOISES)
+                                      * len(KRIGING_REGULARISATIONS) * len(KRIGING_SMOOTHINGS)) == 96
+    mean, length, noise, k, mu = tuning.value
+    m = resample_matrix(FIT, 12, mean=mean, length=length, noise=noise, regularisation=k, smoothing=mu)
+    pred = np.clip(np.einsum("mn,snk->smk", bilinear_weights(TEST, 12) @ m, fit), 0, 255)
+    kriging = np.mean(10 * np.log10(255**2 / np.mean((pred - test) ** 2, axis=(0, 2))))
+    gauss = choose_bilinear_prior(fit, FIT, 12, factors=(0.72, 1.0, 1.45), regularisations=(0.01, 0.1, 1.0))
+    assert tuning.psnr > gauss.psnr
+    g = resample_matrix(FIT, 12, sigma=gauss.value[0], regularisation=gauss.value[1], blend=gauss.value[2],
+                        polynomial=gauss.value[3], smoothing=gauss.value[4])
+    pred = np.clip(np.einsum("mn,snk->smk", bilinear_weights(TEST, 12) @ g, fit), 0, 255)
+    assert kriging > np.mean(10 * np.log10(255**2 / np.mean((pred - test) ** 2, axis=(0, 2)))) + 0.5
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [({"means": ("hsh6",)}, "means"), ({"lengths": (0.0,)}, "lengths"), ({"noises": (-1.0,)}, "noises"),
+     ({"regularisations": ()}, "regularisations"), ({"smoothings": (-0.1,)}, "smoothings")],
+)
+def test_kriging_search_rejects_bad_candidates(kw, match):
+    with pytest.raises(ValueError, match=match):
+        choose_kriging_prior(shading(FIT, 10), FIT, 8, **kw)

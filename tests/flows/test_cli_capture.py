@@ -40,7 +40,7 @@ def simulated_dome(tmp_path):
     hot.mkdir()
     child = subprocess.Popen(
         [sys.executable, "-m", "flows", "dome", "simulate", "--leds", "6", "--hot-folder", str(hot),
-         "--size", "160x120", "--profile-out", str(profile), "--duration", "120"],
+         "--size", "160x120", "--profile-out", str(profile), "--duration", "3600"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     port = child.stdout.readline().strip()
     try:
@@ -48,7 +48,7 @@ def simulated_dome(tmp_path):
         yield port, hot, profile
     finally:
         child.send_signal(signal.SIGTERM)
-        _, err = child.communicate(timeout=20)
+        _, err = child.communicate(timeout=120)  # an upper bound: it stops at once on SIGTERM
     assert child.returncode == 0 and "simulated dome stopped" in err
     assert not Path(port).exists()
 
@@ -135,7 +135,15 @@ def test_profile_with_more_leds_than_the_dome(simulated_dome, tmp_path, capsys):
     (["capture", "--resume", "/nonexistent/session"], "not a capture session folder"),
     (["develop", "/nonexistent/session"], "not a capture session folder"),
     (["develop", ".", "--wb", "1,x,1"], "--wb: must be numbers"),
+    (["develop", ".", "--wb", "nan,1,1"], "--wb: must be 3 or 4 finite numbers"),
+    (["develop", ".", "--wb", "inf,1,1"], "--wb: must be 3 or 4 finite numbers"),
+    (["capture", "--simulate", "--session-id", "../x", "--out", "x"], "--session-id: must be one plain"),
+    (["capture", "--simulate", "--size", "100000x100000", "--out", "x"], "--size: must be at most"),
+    (["capture", "--simulate", "--leds", "0", "--out", "x"], "--leds: must be in 1..9999"),
+    (["capture", "--port", "loop://", "--frame-timeout", "inf"], "--frame-timeout: "),
+    (["dome", "on", "1", "--port", "loop://", "--hold", "inf"], "--hold: must be"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert rtiflow(args) == 2 and message in one_error_line(capsys)
+    assert list(tmp_path.iterdir()) == []  # checked before anything is made

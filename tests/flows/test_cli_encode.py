@@ -163,9 +163,6 @@ BAD_INPUTS = {
     "empty-folder": (
         lambda f: [p.unlink() for p in f.glob("*.png")], [], "no images \\(JPEG, PNG or TIFF\\)",
     ),
-    "extra-image": (
-        lambda f: cv2.imwrite(str(f / "zz.png"), image(0)), [], r"lists 12 lights but .* holds 13 images \(not in lights.lp: zz.png\)",
-    ),
     "bad-planes": (lambda f: None, ["--planes", "10"], "--planes: rbf takes a multiple of 3 from 6 to 36, got 10$"),
     "ycc-planes-and-planes": (
         lambda f: None, ["--ycc-planes", "6,6", "--planes", "9"], "--ycc-planes: 6,6 makes 18 planes, but planes is 9$",
@@ -233,7 +230,8 @@ def test_pipeline_settings_take_their_encoding_defaults_and_checks_from_encode_o
     from flows.settings import PipelineSettings
 
     settings = PipelineSettings()
-    assert settings.quality == EncodeOptions.quality == 95
+    assert settings.quality is EncodeOptions.quality is None  # rate control chooses per plane
+    assert settings.target_kb is EncodeOptions.target_kb is None
     assert (settings.method, settings.planes, settings.holdout, settings.encode_workers) == (
         EncodeOptions.method, EncodeOptions.planes, EncodeOptions.holdout, EncodeOptions.workers,
     )
@@ -246,11 +244,16 @@ def test_pipeline_settings_take_their_encoding_defaults_and_checks_from_encode_o
     args = parser.parse_args([])
     assert (args.method, args.quality) == (EncodeOptions.method, EncodeOptions.quality)
     assert settings_from(args).encode_options() == EncodeOptions()
+    assert settings_from(parser.parse_args(["--target-kb", "300"])).encode_options() == EncodeOptions(target_kb=300)
+    from flows.errors import OptionError as FlagError
+
+    with pytest.raises(FlagError, match="^--target-kb: give only one of") as both:
+        settings_from(parser.parse_args(["--quality", "90", "--target-kb", "300"]))
+    assert both.value.option == "--target-kb"
     with pytest.raises(ValidationError) as caught:
         PipelineSettings(method="ptm", planes=27)
     error = caught.value.errors()[0]["ctx"]["error"]
     assert isinstance(error, OptionError) and error.option == "planes"
-    from flows.errors import OptionError as FlagError
 
     with pytest.raises(FlagError, match=r"^--planes: ptm takes 9 or 18, got 27$") as flagged:
         settings_from(parser.parse_args(["--method", "ptm", "--planes", "27"]))

@@ -53,6 +53,9 @@ def test_relight_encodes_linear_bundles_for_display(tmp_path):
     "argv, message",
     [
         (["--light", "0", "0", "0", "-o", "r.png"], "--light: needs a non-zero finite direction, got 0.0 0.0 0.0"),
+        (["--light", "nan", "0", "1", "-o", "r.png"], "--light: needs a non-zero finite direction, got nan 0.0 1.0"),
+        (["--light", "0", "0", "-1", "-o", "r.png"], "--light: points 90.0° below the horizon (z < 0)"),
+        (["--light", "0", "1", "-0.1", "-o", "r.png"], "--light: points 5.7° below the horizon"),
         (["--light", "0", "0", "1", "-o", "r.jpg"], "-o: the output must be a .png file"),
     ],
 )
@@ -62,6 +65,32 @@ def test_relight_bad_arguments_give_one_line_and_exit_2(bundle_dir, tmp_path, ca
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("rtiflow relight: error: ") and message in err
     assert not list(tmp_path.glob("r.*"))
+
+
+def test_relight_renders_a_light_just_below_the_horizon_with_a_warning(bundle_dir, tmp_path, capsys):
+    out = tmp_path / "r.png"
+    assert main(["relight", str(bundle_dir), "--light", "1", "0", "-0.08", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rtiflow relight: warning: --light: points 4.6° below")
+    np.testing.assert_array_equal(read_png(out), to_uint8(render(read_bundle(bundle_dir), [1, 0, -0.08])))
+
+
+@pytest.mark.parametrize("name", ["plane_0.jpg", "info.json", "render.png"])
+def test_relight_never_writes_into_the_bundle(bundle_dir, capsys, name):
+    before = _tree(bundle_dir)
+    assert main(["relight", str(bundle_dir), "--light", "0", "0", "1", "-o", str(bundle_dir / name)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"rtiflow relight: error: -o: {bundle_dir / name} is ")
+    assert "write the render outside the bundle" in err and _tree(bundle_dir) == before
+
+
+def test_relight_refuses_a_scale_that_would_render_black(bundle_dir, tmp_path, capsys):
+    data = json.loads((bundle_dir / "info.json").read_text())
+    data["materials"][0]["scale"][3] = 1e308
+    (bundle_dir / "info.json").write_text(json.dumps(data))
+    assert main(["relight", str(bundle_dir), "--light", "0", "0", "1", "-o", str(tmp_path / "r.png")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bundle_dir / 'info.json'}: materials[0].scale[3] = 1e+308" in err and not (tmp_path / "r.png").exists()
 
 
 def test_relight_missing_bundle(tmp_path, capsys):

@@ -20,6 +20,8 @@ from flows.safety import (
 )
 
 ATTEMPTS: dict[str, int] = {}
+#: Upper bound of every wait here: generous for a loaded machine, never reached by a passing test.
+LONG_S = 120
 
 pytestmark = pytest.mark.usefixtures("prefect_server")
 
@@ -56,9 +58,9 @@ def test_other_errors_are_not_retried(kind):
 
 @flow
 def hold_dome(held: threading.Event, release: threading.Event) -> str:
-    with dome_lock(timeout_s=30):
+    with dome_lock(timeout_s=LONG_S):
         held.set()
-        release.wait(30)
+        release.wait(LONG_S)
     return "done"
 
 
@@ -73,33 +75,45 @@ def test_second_run_fails_clearly_while_the_dome_is_held():
     holder = threading.Thread(target=hold_dome, args=(held, release))
     holder.start()
     try:
-        assert held.wait(30)
+        assert held.wait(LONG_S)
         with pytest.raises(DomeBusyError, match="dome is in use by another run") as info:
-            want_dome(1.0)
+            want_dome(1.0)  # held until release is set: busy however long the wait
         assert "held by flow run" in str(info.value) and "(pid" in str(info.value)
     finally:
         release.set()
-        holder.join(30)
-    # free again: the next run gets it at once
-    assert want_dome(5.0) > 0
+        holder.join(LONG_S)
+    # free again: the next run gets it
+    assert want_dome(LONG_S) > 0
+
+
+@flow
+def want_dome_after_seeing_it_busy(tried: threading.Event) -> float:
+    with pytest.raises(DomeBusyError):  # the slot is taken right now...
+        with dome_lock(timeout_s=1.0):
+            pass
+    tried.set()  # ... so the holder may let go: this run must wait for that
+    with dome_lock(timeout_s=LONG_S):
+        return time.monotonic()
 
 
 def test_second_run_waits_for_the_dome():
-    held, release = threading.Event(), threading.Event()
+    held, release, tried = threading.Event(), threading.Event(), threading.Event()
     holder = threading.Thread(target=hold_dome, args=(held, release))
     holder.start()
-    assert held.wait(30)
+    assert held.wait(LONG_S)
     released_at = []
 
-    def let_go():
-        time.sleep(2.0)
+    def let_go():  # on an event (the second run found the dome busy), not after a time
+        assert tried.wait(LONG_S)
         released_at.append(time.monotonic())
         release.set()
 
-    threading.Thread(target=let_go).start()
-    got_it_at = want_dome(60.0)
-    holder.join(30)
-    assert got_it_at >= released_at[0]
+    releaser = threading.Thread(target=let_go)
+    releaser.start()
+    got_it_at = want_dome_after_seeing_it_busy(tried)
+    holder.join(LONG_S)
+    releaser.join(LONG_S)
+    assert released_at and got_it_at >= released_at[0]
 
 
 @flow(on_failure=[switch_dome_off], on_crashed=[switch_dome_off])
@@ -107,8 +121,9 @@ def light_then_die(port: str, led: int, crash: bool) -> None:
     # An LED is lit and the port let go without switching it off (the way a driver that lost
     # the link on its way out leaves the dome), then the run fails or crashes.
     transport = SerialTransport(port)
-    dome = Dome(transport)
-    dome.handshake()
+    dome = Dome(transport, timeout=5.0)
+    dome.handshake(ready_timeout=LONG_S)
+    dome.set_watchdog(600_000)  # so that only a hook, never the firmware, switches the LED off
     dome.led_on(led, level=200)
     transport.close()
     if crash:

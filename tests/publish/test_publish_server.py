@@ -129,15 +129,48 @@ def test_range_requests(served, header, status, span):
     assert fields["Content-Length"] == str(end - start + 1)
 
 
-@pytest.mark.parametrize("header", ["bytes=1024-", "bytes=5000-6000", "bytes=-0"])
+@pytest.mark.parametrize(
+    "header",
+    ["bytes=1024-", "bytes=5000-6000", "bytes=-0",
+     # malformed bytes ranges (RFC 9110 lets a server reject them): 416, never a dropped connection
+     "bytes=9-3", "bytes=", "bytes=-", "bytes=x-5", "bytes=0-5;x", "bytes=0-1,9-3", "bytes 0-5", "=0-5", "",
+     # positions beyond any file offset, up to thousands of digits
+     "bytes=" + "9" * 5000 + "-", "bytes=0-" + "9" * 5000, "bytes=-" + "9" * 5000, "bytes=9223372036854775808-"],
+    ids=lambda h: h if len(h) < 30 else h[:20] + f"...({len(h)})",
+)
 def test_unsatisfiable_ranges(served, header):
     _, port = served
-    status, fields, _ = raw(port, "/obj/sub/data.bin", headers=f"Range: {header}\r\n")
-    assert status == 416 and fields["Content-Range"] == "bytes */1024"
+    for method in ("GET", "HEAD"):
+        status, fields, body = raw(port, "/obj/sub/data.bin", method=method, headers=f"Range: {header}\r\n")
+        assert status == 416 and fields["Content-Range"] == "bytes */1024", (method, status)
+        assert bytes(range(256)) not in body
 
 
 def test_ignored_ranges_send_the_whole_file(served):
     _, port = served
-    for header in ("bytes=0-1,5-6", "bytes=9-3", "items=0-5"):
+    # A well-formed multi-range request may get the whole file; another range unit must be ignored.
+    for header in ("bytes=0-1,5-6", "items=0-5", "bytes=0-1, ,5-6"):
         status, fields, body = raw(port, "/obj/sub/data.bin", headers=f"Range: {header}\r\n")
         assert status == 200 and len(body) == 1024 and "Content-Range" not in fields
+
+
+def test_the_connection_survives_a_huge_range(served):
+    """Keep-alive: after a 416 for a range of thousands of digits, the same connection still serves."""
+    _, port = served
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    conn.request("GET", "/obj/sub/data.bin", headers={"Range": "bytes=" + "1" * 4000 + "-"})
+    reply = conn.getresponse()
+    reply.read()
+    assert reply.status == 416 and reply.getheader("Content-Range") == "bytes */1024"
+    conn.request("GET", "/obj/sub/data.bin", headers={"Range": "bytes=0-3"})
+    reply = conn.getresponse()
+    assert reply.status == 206 and reply.read() == bytes(range(4))
+    conn.close()
+
+
+def test_special_files_are_not_served(served, tmp_path):
+    """A FIFO inside the site answers 404 at once instead of holding a thread forever."""
+    _, port = served
+    os.mkfifo(tmp_path / "site" / "obj" / "pipe.bin")
+    status, _, _ = raw(port, "/obj/pipe.bin")
+    assert status == 404
