@@ -123,9 +123,9 @@ def jpeg_bytes(rgb: np.ndarray, quality: int, *, keep_rgb: bool) -> bytes:
 
 
 def _tiles(height: int, width: int, seed: int = 0) -> list[tuple[slice, slice]]:
-    """Tiles covering about 1/8 of a large image, spread over it (a fixed, seeded choice)."""
+    """Tiles covering about 1/16 of a large image (at least 24), spread over it (a fixed, seeded choice)."""
     rows, cols = max(1, height // TILE), max(1, width // TILE)
-    count = max(8, (rows * cols) // 8)
+    count = max(24, (rows * cols) // 16)
     rng = np.random.default_rng(seed)
     chosen = rng.choice(rows * cols, size=min(count, rows * cols), replace=False)
     return [(slice(TILE * (i // cols), TILE * (i // cols + 1)), slice(TILE * (i % cols), TILE * (i % cols + 1)))
