@@ -13,6 +13,7 @@ Examples
 """
 
 import argparse
+import re
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -24,3 +25,22 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         if "default" in text or action.default in (None, False, [], ()) or action.default is argparse.SUPPRESS:
             return text
         return super()._get_help_string(action)
+
+
+def integer(text: str) -> int:
+    """An integer option's value: at most 18 digits, else one short argparse error (not the whole text).
+
+    Examples
+    --------
+    >>> integer("42"), integer("-1")
+    (42, -1)
+    >>> integer("9" * 5000)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: not an integer of at most 18 digits: '9999999999…' (5000 characters)
+    """
+    if not re.fullmatch(r"[+-]?[0-9]{1,18}", text.strip()):
+        shown = repr(text) if len(text) <= 20 else f"{text[:10]!r}… ({len(text)} characters)"
+        shown = shown.replace("'…", "…'") if len(text) > 20 else shown
+        raise argparse.ArgumentTypeError(f"not an integer of at most 18 digits: {shown}")
+    return int(text)

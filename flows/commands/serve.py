@@ -12,11 +12,10 @@ Examples
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, integer
 from flows.errors import OptionError
 from publish.server import make_server
 
@@ -50,22 +49,3 @@ def run(args) -> int:
     finally:
         server.server_close()
     return 0
-
-
-def integer(text: str) -> int:
-    """An integer option's value: at most 18 digits, else one short argparse error (not the whole text).
-
-    Examples
-    --------
-    >>> integer("42"), integer("-1")
-    (42, -1)
-    >>> integer("9" * 5000)  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    argparse.ArgumentTypeError: not an integer of at most 18 digits: '9999999999…' (5000 characters)
-    """
-    if not re.fullmatch(r"[+-]?[0-9]{1,18}", text.strip()):
-        shown = repr(text) if len(text) <= 20 else f"{text[:10]!r}… ({len(text)} characters)"
-        shown = shown.replace("'…", "…'") if len(text) > 20 else shown
-        raise argparse.ArgumentTypeError(f"not an integer of at most 18 digits: {shown}")
-    return int(text)
