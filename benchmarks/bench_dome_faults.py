@@ -1,72 +1,164 @@
-"""The capture fault matrix at a larger size: every fault alone and all mixed, several seeds.
+"""The capture fault matrix: sessions with mixed faults, on a quiet machine and beside CPU hogs.
 
-Each session is checked from the image content (sphere highlights against the LED geometry in
-simulator.json) and the table reports, per run: LEDs, frames kept, dead LEDs, wrong frames,
-missing frames, the faults injected and the sequencer's counts, and the wall time.
+Each session is one ``rtiflow capture --simulate`` run (a child process, as an operator runs it)
+with every fault of ``--faults`` mixed at their default rates and its own seed; half the
+sessions run on a quiet machine, half beside two CPU-burning processes (``--hogs``). Each
+session is then checked from the image content (the sphere highlights against the LED geometry
+in simulator.json): a frame is *wrong* when it does not show its LED, *missing* when an LED has
+no frame and is not a dead LED named as such. The table gives, per session, the exit code, the
+state, frames, wrong, missing, reshoots, link recoveries, faults injected and the wall time, and
+the totals per load; it is written to ``benchmarks/results/dome_faults[-DIALECT].md``.
 
-    python benchmarks/bench_dome_faults.py                 # 32 LEDs, 320x240, seeds 1-3
-    python benchmarks/bench_dome_faults.py --leds 48 --size 640x480 --seeds 1 2 3 4 5
+    python benchmarks/bench_dome_faults.py                       # 50 sessions, 16 LEDs, 160x120
+    python benchmarks/bench_dome_faults.py --sessions 10 --size 480x360 --first-seed 7
+    python benchmarks/bench_dome_faults.py --dialect rti-v1      # another dome dialect
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import os
+import re
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-from dome.capture import ALL_FAULTS, simulate_capture  # noqa: E402
 from dome.testing import check_simulated_session  # noqa: E402
 
-RATES = {"drop-reply": 0.08, "garbage": 0.08, "slow-reply": 0.05, "reset": 0.02, "unplug": 0.01,
-         "missed-shot": 0.1, "duplicate": 0.1, "late-file": 0.08, "truncated": 0.08}
+#: The faults of issue 15's failing command.
+FAULTS = "drop-reply,garbage,reset,unplug,missed-shot,duplicate,late-file"
+HOG = "while True: pass"
 
 
-def one(out: Path, faults: list[str], seed: int, leds: int, size: tuple[int, int]) -> dict:
+def one(out: Path, seed: int, args) -> dict:
+    """Run one simulated session in a child process; return its row."""
+    command = [sys.executable, "-m", "flows", "capture", "--simulate", "--leds", str(args.leds),
+               "--size", args.size, "--faults", args.faults, "--seed", str(seed),
+               "--out", str(out)]
+    if args.dialect:
+        command += ["--dialect", args.dialect]
     start = time.monotonic()
-    result = simulate_capture(out, leds=leds, size=size, faults=faults, seed=seed, rates=RATES,
-                              dark=True)
-    checks = check_simulated_session(result.session_dir)
-    wrong = [c.led for c in checks if c.identified != c.led or c.error_px > 1.5]
-    injected = {k[6:]: v for k, v in result.counts.items() if k.startswith("fault:")}
-    return {"faults": "+".join(faults) if len(faults) < 3 else "all", "seed": seed,
-            "frames": len(result.frames), "dead": len(result.dead), "wrong": len(wrong),
-            "missing": len(result.missing), "state": result.state,
-            "injected": sum(injected.values()), "shots": result.counts["shots"],
-            "reshoots": result.counts["reshoots"], "recoveries": result.counts["recoveries"],
-            "max_err_px": max((c.error_px for c in checks), default=0.0),
-            "seconds": time.monotonic() - start, "detail": injected}
+    child = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    seconds = time.monotonic() - start
+    row = {"seed": seed, "rc": child.returncode, "seconds": seconds, "state": "-", "frames": 0,
+           "dead": 0, "wrong": 0, "missing": args.leds, "reshoots": 0, "recoveries": 0,
+           "injected": 0, "error": ""}
+    lines = child.stdout.strip().splitlines()
+    if child.returncode != 0:
+        row["error"] = (child.stderr.strip().splitlines() or ["?"])[-1][:160]
+    if not lines or not Path(lines[0], "session.json").exists():
+        return row
+    folder = Path(lines[0])
+    data = json.loads((folder / "session.json").read_text())
+    summary = data.get("summary") or {}
+    counts = summary.get("counts", {})
+    checks = check_simulated_session(folder)
+    truth = json.loads((folder / "simulator.json").read_text())
+    dead = sorted(truth.get("dead_leds", []))
+    kept = sorted(c.led for c in checks)
+    row.update(state=data["state"], frames=len(kept), dead=len(data.get("dead_leds", [])),
+               wrong=sum(c.identified != c.led or c.error_px > 1.5 for c in checks),
+               missing=len([i for i in data["leds"] if i not in kept and i not in dead]),
+               reshoots=counts.get("reshoots", 0), recoveries=counts.get("recoveries", 0))
+    row["injected"] = sum(int(n) for n in re.findall(r"fault:[a-z-]+=(\d+)", child.stderr))
+    if sorted(data.get("dead_leds", [])) != dead:  # a live LED called dead is a missing frame
+        row["missing"] += len(set(data.get("dead_leds", [])) ^ set(dead))
+    return row
+
+
+def run_block(label: str, seeds: list[int], args, tmp: Path, rows: list[dict]) -> None:
+    hogs = []
+    if label == "loaded":
+        hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
+    try:
+        for seed in seeds:
+            row = one(tmp, seed, args)
+            row["load"] = label
+            rows.append(row)
+            print(f"{label:>6} seed {seed:>3}: rc {row['rc']} {row['state']:<10} frames "
+                  f"{row['frames']:>3} dead {row['dead']} wrong {row['wrong']} missing "
+                  f"{row['missing']} reshoots {row['reshoots']:>2} recoveries "
+                  f"{row['recoveries']:>2} | {row['seconds']:.1f} s {row['error']}", flush=True)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
+def failed(row: dict) -> bool:
+    return bool(row["rc"] or row["wrong"] or row["missing"] or row["state"] != "complete")
+
+
+def table(rows: list[dict], args, started: str) -> str:
+    dialect = args.dialect or "rtidome"
+    lines = [f"# Capture fault matrix ({dialect})", "",
+             f"{len(rows)} sessions of `rtiflow capture --simulate --leds {args.leds} --size "
+             f"{args.size} --faults {args.faults}` (dialect {dialect}), one seed each, half on a "
+             f"quiet machine and half beside {args.hogs} CPU-burning processes. Machine: "
+             f"{os.cpu_count()} CPUs, shared with other jobs. Frames checked from the image "
+             f"(sphere highlights against the LED geometry). Generated by "
+             f"`benchmarks/bench_dome_faults.py` on {started}.", "",
+             "| load | sessions | failed | complete | frames | dead named | wrong | missing | "
+             "reshoots | recoveries | faults injected | time s (median / max) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for load in ("quiet", "loaded"):
+        block = [r for r in rows if r["load"] == load]
+        if not block:
+            continue
+        times = sorted(r["seconds"] for r in block)
+        lines.append(
+            f"| {load} | {len(block)} | {sum(map(failed, block))} | "
+            f"{sum(r['state'] == 'complete' for r in block)} | {sum(r['frames'] for r in block)} | "
+            f"{sum(r['dead'] for r in block)} | {sum(r['wrong'] for r in block)} | "
+            f"{sum(r['missing'] for r in block)} | {sum(r['reshoots'] for r in block)} | "
+            f"{sum(r['recoveries'] for r in block)} | {sum(r['injected'] for r in block)} | "
+            f"{times[len(times) // 2]:.1f} / {times[-1]:.1f} |")
+    lines += ["", "Per session:", "",
+              "| load | seed | exit | state | frames | wrong | missing | reshoots | recoveries | "
+              "faults | s | error |",
+              "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for r in rows:
+        lines.append(f"| {r['load']} | {r['seed']} | {r['rc']} | {r['state']} | {r['frames']} | "
+                     f"{r['wrong']} | {r['missing']} | {r['reshoots']} | {r['recoveries']} | "
+                     f"{r['injected']} | {r['seconds']:.1f} | {r['error'].replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--leds", type=int, default=32)
-    parser.add_argument("--size", default="320x240")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--mixed-only", action="store_true")
+    parser.add_argument("--sessions", type=int, default=50, help="in all, half of them loaded")
+    parser.add_argument("--leds", type=int, default=16)
+    parser.add_argument("--size", default="160x120")
+    parser.add_argument("--faults", default=FAULTS)
+    parser.add_argument("--dialect", default="", help="dome dialect (default rtidome)")
+    parser.add_argument("--first-seed", type=int, default=1)
+    parser.add_argument("--hogs", type=int, default=2, help="CPU hogs beside the loaded half")
+    parser.add_argument("--load", choices=("both", "quiet", "loaded"), default="both")
+    parser.add_argument("--out", type=Path, help="markdown file (default benchmarks/results/)")
     args = parser.parse_args(argv)
-    size = tuple(int(v) for v in args.size.split("x"))
-    cases = [] if args.mixed_only else [[f] for f in ALL_FAULTS]
-    cases.append(list(ALL_FAULTS))
-    rows = []
+    started = datetime.date.today().isoformat()
+    seeds = list(range(args.first_seed, args.first_seed + args.sessions))
+    half = len(seeds) // 2 if args.load == "both" else (0 if args.load == "loaded" else len(seeds))
+    rows: list[dict] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for faults in cases:
-            for seed in args.seeds:
-                row = one(Path(tmp), faults, seed, args.leds, size)
-                rows.append(row)
-                print(f"{row['faults']:>12} seed {seed}: {row['state']:<10} frames {row['frames']:>3} "
-                      f"dead {row['dead']} wrong {row['wrong']} missing {row['missing']} | "
-                      f"injected {row['injected']:>3} shots {row['shots']:>3} reshoots "
-                      f"{row['reshoots']:>3} recoveries {row['recoveries']:>2} | max err "
-                      f"{row['max_err_px']:.2f} px | {row['seconds']:.1f} s", flush=True)
-    bad = [r for r in rows if r["wrong"] or r["missing"] or r["state"] != "complete"]
-    total = sum(r["frames"] for r in rows)
-    print(f"\n{len(rows)} sessions, {total} frames kept, {sum(r['dead'] for r in rows)} dead LEDs "
-          f"named, {sum(r['injected'] for r in rows)} faults injected, "
-          f"{sum(r['wrong'] for r in rows)} wrong frames, {sum(r['missing'] for r in rows)} missing")
+        if half:
+            run_block("quiet", seeds[:half], args, Path(tmp), rows)
+        if half < len(seeds):
+            run_block("loaded", seeds[half:], args, Path(tmp), rows)
+    text = table(rows, args, started)
+    out = args.out or ROOT / "benchmarks" / "results" / (
+        "dome_faults.md" if not args.dialect else f"dome_faults-{args.dialect}.md")
+    out.write_text(text)
+    bad = [r for r in rows if failed(r)]
+    print(f"\n{len(rows)} sessions, {len(bad)} failed, {sum(r['wrong'] for r in rows)} wrong, "
+          f"{sum(r['missing'] for r in rows)} missing frames; written to {out}")
     return 1 if bad else 0
 
 

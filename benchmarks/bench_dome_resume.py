@@ -1,6 +1,7 @@
 """kill -9 at random steps, then ``--resume``: count frames, reshoots of kept LEDs, missing LEDs.
 
     python benchmarks/bench_dome_resume.py --rounds 10 --leds 16
+    python benchmarks/bench_dome_resume.py --rounds 5 --leds 8 --dialect rti-v1
 """
 
 from __future__ import annotations
@@ -29,23 +30,30 @@ def main(argv=None) -> int:
     parser.add_argument("--leds", type=int, default=16)
     parser.add_argument("--faults", default="drop-reply,missed-shot,duplicate")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--dialect", default="rtidome", help="dome dialect of the simulator")
     args = parser.parse_args(argv)
     rng = random.Random(args.seed)
     bad = 0
     with tempfile.TemporaryDirectory() as tmp:
         for n in range(args.rounds):
-            kill_at = rng.randint(5, 12 * args.leds)
+            # journal lines an LED takes: fewer in a dialect without keepalives or replies
+            per_led = {"rtipy": 5, "usbio24": 6}.get(args.dialect, 12)
+            kill_at = rng.randint(5, per_led * args.leds)
             child = subprocess.Popen(
                 [sys.executable, "-m", "flows", "capture", "--simulate", "--leds", str(args.leds),
                  "--size", "160x120", "--dark", "--seed", str(n), "--faults", args.faults,
-                 "--out", tmp], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+                 "--dialect", args.dialect, "--out", tmp], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
             folder = Path(child.stdout.readline().decode().strip())
             while child.poll() is None:
                 lines = (folder / "journal.jsonl").read_bytes().count(b"\n") if (folder / "journal.jsonl").exists() else 0
                 if lines >= kill_at:
                     break
                 time.sleep(0.005)
-            os.kill(child.pid, signal.SIGKILL)
+            if child.poll() is None:
+                os.kill(child.pid, signal.SIGKILL)
+            else:
+                print(f"round {n}: the run ended (exit {child.returncode}) before journal line "
+                      f"{kill_at}: resumed all the same")
             child.wait()
             child.stdout.close()
             for e in read_journal(folder):
@@ -58,8 +66,7 @@ def main(argv=None) -> int:
             events = read_journal(folder)
             kept = [e["led"] for e in events if e["event"] == "frame"]
             second = max(i for i, e in enumerate(events) if e["event"] == "run-start")
-            again = {int(e["line"].split()[2]) for e in events[second:]
-                     if e["event"] == "cmd" and e["kind"] == "sent" and " ON " in e["line"]}
+            again = {e["led"] for e in events[second:] if e["event"] == "shot" and e.get("led")}
             twice = sorted(again & set(before.done))
             dead = sorted(set(before.dead) | {e["led"] for e in events if e["event"] == "dead-led"})
             missing = sorted(set(range(1, args.leds + 1)) - set(kept) - set(dead))

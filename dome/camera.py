@@ -7,7 +7,8 @@ applies the sensor (as-shot neutral colour response, exposure, shot and read noi
 levels), mosaics to RGGB and writes an uncompressed DNG into the hot folder after a realistic
 delay, in two chunks as tethering software does, named by its own counter (``IMG_0001.DNG``).
 
-Faults (``faults=``), drawn per shot with a seeded generator:
+Faults (``faults=``), drawn per shot by a :class:`~dome.schedule.FaultSchedule` keyed by the
+LEDs lit and how often they were shot (the same seed gives the same fault to the same shot):
 
 ===========  ======================================================================
 missed-shot  the camera does not fire: no file
@@ -44,6 +45,8 @@ import numpy as np
 
 from dome import scene as _scene
 from dome.dng import encode_dng, mosaic_rggb
+from dome.kinds import CAMERA_FAULTS
+from dome.schedule import FaultSchedule
 from formats.durable import write_json
 
 __all__ = ["CAMERA_FAULTS", "DEFAULT_CAMERA_RATES", "MAX_SIMULATED_PIXELS", "MAX_SIMULATED_SIDE",
@@ -51,7 +54,6 @@ __all__ = ["CAMERA_FAULTS", "DEFAULT_CAMERA_RATES", "MAX_SIMULATED_PIXELS", "MAX
 
 log = logging.getLogger(__name__)
 
-CAMERA_FAULTS = ("missed-shot", "duplicate", "late-file", "truncated")
 DEFAULT_CAMERA_RATES = {"missed-shot": 0.08, "duplicate": 0.08, "late-file": 0.06,
                         "truncated": 0.06}
 #: The largest simulated frame, in pixels (2048 x 2048). The camera renders its scene in floating
@@ -208,7 +210,8 @@ class SimulatedCamera:
         self.noise = bool(noise)
         self.ambient = float(ambient)
         self.led_gains = {int(k): float(v) for k, v in (led_gains or {}).items()}
-        self._rng = random.Random(seed)
+        self._rng = random.Random(seed)  # timings only: the faults come from the schedule
+        self._schedule = FaultSchedule(seed, self.rates)
         self._queue: queue.Queue = queue.Queue()
         self._thread: threading.Thread | None = None
         self._stopping = threading.Event()
@@ -326,11 +329,11 @@ class SimulatedCamera:
                    if (m := re.match(r"IMG_(\d+)", p.name))]
         return max(numbers, default=0)
 
-    def _draw(self) -> str | None:
-        for kind, rate in self.rates.items():
-            if self._rng.random() < rate:
-                return kind
-        return None
+    def _draw(self, emitting: Mapping[int, int]) -> str | None:
+        # keyed by the light of the shot and how often it was shot: the same seed gives the same
+        # fault to the n-th shot of an LED, whatever came before it
+        lit = ",".join(f"{k}:{v}" for k, v in sorted(emitting.items()))
+        return self._schedule.draw(f"shot|lit={lit}")
 
     def _run(self) -> None:
         while True:
@@ -353,7 +356,7 @@ class SimulatedCamera:
         return True
 
     def _shoot(self, t_exposed: float, emitting: dict[int, int], shot: int) -> None:
-        kind = self._draw()
+        kind = self._draw(emitting)
         if kind == "missed-shot":
             self.fault_log.append({"fault": kind, "shot": shot})
             return

@@ -21,27 +21,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import subprocess
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from dome.camera import (CAMERA_FAULTS, SimulatedCamera, check_simulated_size, simulated_leds,
                          simulated_scene)
 from dome.driver import Dome
-from dome.errors import SessionError
+from dome.errors import CaptureError, SessionError
 from dome.hotfolder import HotFolder
+from dome.kinds import ALL_FAULTS, MAX_SEED
 from dome.sequencer import CaptureResult, CaptureSequencer, CaptureSettings
 from dome.session import (MAX_LEDS, SESSION_FILE, load_session, new_session, session_progress,
                           update_session)
+from dome.dialects import dialect_names
+from dome.protocol import get_codec
 from dome.simulator import DOME_FAULTS, Simulator
 
 __all__ = ["ALL_FAULTS", "MAX_SEED", "SimulationConfig", "capture", "check_simulation",
+           "command_trigger",
            "resume_session", "simulate_capture", "start_session"]
 
 Progress = Callable[[int, int], None]
-#: Every fault kind ``--faults`` accepts.
-ALL_FAULTS = DOME_FAULTS + CAMERA_FAULTS
-#: The highest seed of a simulated session (the camera seeds numpy's generator with it).
-MAX_SEED = 2**31 - 1
+#: The most LEDs a dialect's controller drives (rtidome: MAX_LEDS).
+DIALECT_LEDS = {"rtipy": 72, "rti-v1": 64, "usbio24": 24}
 #: The longest simulated timing, in seconds.
 MAX_SIMULATED_S = 60.0
 
@@ -50,7 +53,7 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def check_simulation(*, leds, size, faults, seed, rates=None) -> tuple[int, int]:
+def check_simulation(*, leds, size, faults, seed, rates=None, dialect="rtidome") -> tuple[int, int]:
     """Check the options of a simulated session; return the size. ValueError names the parameter.
 
     Examples
@@ -65,6 +68,11 @@ def check_simulation(*, leds, size, faults, seed, rates=None) -> tuple[int, int]
     if not isinstance(leds, int) or isinstance(leds, bool) or not 1 <= leds <= MAX_LEDS:
         raise ValueError(f"leds must be an integer in 1..{MAX_LEDS}, got {leds!r}")
     size = check_simulated_size(size)
+    if dialect not in dialect_names():
+        raise ValueError(f"dialect must be one of {', '.join(dialect_names())}, got {dialect!r}")
+    if leds > DIALECT_LEDS.get(dialect, MAX_LEDS):
+        raise ValueError(f"leds must be at most {DIALECT_LEDS[dialect]} for the {dialect} "
+                         f"dialect, got {leds}")
     if isinstance(faults, str) or not all(isinstance(f, str) for f in faults):
         raise ValueError(f"faults must be a list of fault kinds, got {faults!r}")
     unknown = sorted(set(faults) - set(ALL_FAULTS))
@@ -158,22 +166,60 @@ class SimulationConfig:
 
 def start_session(captures_dir, *, leds: Sequence[int], port: str, hot_folder, dark: bool = False,
                   settings: CaptureSettings | None = None, profile: dict | None = None,
-                  object_name: str = "", operator: str = "", session_id: str | None = None) -> Path:
-    """Create a session folder for a real dome and record how it is to be captured."""
+                  object_name: str = "", operator: str = "", session_id: str | None = None,
+                  dialect: str = "rtidome", trigger_command: Sequence[str] | None = None) -> Path:
+    """Create a session folder for a real dome and record how it is to be captured.
+
+    ``dialect`` is the dome's (:func:`dome.dialects.dialect_names`); ``trigger_command`` the
+    program (and its arguments) that fires the camera, for a dialect without a shutter cable.
+    """
     settings = settings or CaptureSettings()
+    if dialect not in dialect_names():
+        raise ValueError(f"dialect must be one of {', '.join(dialect_names())}, got {dialect!r}")
     return new_session(captures_dir, leds=leds, dark=dark, profile=profile,
                        object_name=object_name, operator=operator, session_id=session_id,
                        settings={"port": str(port), "hot_folder": str(Path(hot_folder).resolve()),
+                                 "dialect": dialect,
+                                 "trigger_command": list(trigger_command or []) or None,
                                  "capture": settings.to_json()})
+
+
+def command_trigger(argv: Sequence[str]) -> Callable[[int], None]:
+    """Return a camera trigger that runs ``argv`` (e.g. ``gphoto2 --trigger-capture``) per shot.
+
+    Raises
+    ------
+    CaptureError
+        When the program cannot be run, fails or takes more than a minute (naming it).
+
+    Examples
+    --------
+    >>> import sys
+    >>> command_trigger([sys.executable, "-c", "pass"])(100)
+    """
+    argv = [str(a) for a in argv]
+    if not argv:
+        raise ValueError("trigger command must name a program")
+
+    def fire(pulse_ms: int) -> None:
+        try:
+            subprocess.run(argv, check=True, timeout=60, stdin=subprocess.DEVNULL,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise CaptureError(f"camera trigger {' '.join(argv)[:80]} failed: {exc}") from None
+
+    return fire
 
 
 def capture(session_dir, *, port: str | None = None, hot_folder=None,
             progress: Progress | None = None, retry_dead: bool = False,
-            settle_s: float = 0.3, codec=None,
+            settle_s: float = 0.3, codec=None, trigger: Callable[[int], None] | None = None,
             on_session: Callable[[Path], None] | None = None) -> CaptureResult:
     """Open the dome on ``port`` (default: the session's) and shoot the session's missing frames.
 
     ``on_session`` is called with the folder once it has been checked, before the port opens.
+    ``codec`` (default: the session's dialect) and ``trigger`` (default: the session's trigger
+    command) are for a dome of another dialect, and one without a shutter cable.
 
     Raises
     ------
@@ -198,9 +244,16 @@ def capture(session_dir, *, port: str | None = None, hot_folder=None,
     hot = HotFolder(hot_folder, settle_s=settle_s)
     if on_session is not None:
         on_session(folder)
+    codec = codec or recorded.get("dialect") or "rtidome"
+    command = recorded.get("trigger_command")
+    if trigger is None and command:
+        if not (isinstance(command, list) and all(isinstance(a, str) for a in command)):
+            raise SessionError(f"{folder}/session.json: settings.trigger_command must be a list "
+                               f"of strings")
+        trigger = command_trigger(command)
     with Dome.open(port, codec=codec, watchdog_ms=settings.watchdog_ms) as dome:
-        return CaptureSequencer(dome, hot, folder, settings=settings,
-                                retry_dead=retry_dead).run(progress=progress)
+        return CaptureSequencer(dome, hot, folder, settings=settings, retry_dead=retry_dead,
+                                trigger=trigger).run(progress=progress)
 
 
 def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int] = (160, 120),
@@ -208,7 +261,8 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
                      rates: dict[str, float] | None = None, config: SimulationConfig | None = None,
                      settings: CaptureSettings | None = None,
                      session_dir=None, session_id: str | None = None,
-                     progress: Progress | None = None,
+                     progress: Progress | None = None, dialect: str = "rtidome",
+                     dialect_options: dict | None = None,
                      on_session: Callable[[Path], None] | None = None) -> CaptureResult:
     """Capture a session on the simulated dome and camera (or resume one: ``session_dir``).
 
@@ -233,6 +287,13 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
     session_dir : path, optional
         Resume this simulated session with its own recorded settings (the other options are
         then ignored).
+    dialect : str
+        The dome's dialect (:func:`dome.dialects.dialect_names`): its firmware simulator on the
+        pty, its codec in the driver. A dialect without a shutter cable gets a tethered camera
+        (the host fires it), like the real dome.
+    dialect_options : dict, optional
+        Timings of that dialect's firmware model (e.g. rtipy's ``read_timeout_s``: shorter than
+        the real sketch's 1 s, for quick tests); recorded, and used again on resume.
     on_session : callable, optional
         Called with the session folder as soon as it exists (the CLI prints it).
     """
@@ -240,6 +301,11 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
         folder = Path(session_dir)
         data = load_session(folder)
         leds, size, faults, seed, rates, config = _recorded_simulation(data, folder / SESSION_FILE)
+        dialect = data["settings"]["simulate"].get("dialect", "rtidome")
+        dialect_options = data["settings"]["simulate"].get("dialect_options") or None
+        if dialect_options is not None and not isinstance(dialect_options, dict):
+            raise SessionError(f"{folder / SESSION_FILE}: settings.simulate.dialect_options must "
+                               f"be an object")
         dark = data["dark"]
         recorded = data["settings"].get("capture")
         settings = CaptureSettings.from_json(recorded) if recorded else None
@@ -247,7 +313,7 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
         session_progress(folder).check_unchanged()
     else:
         size = check_simulation(leds=leds, size=tuple(size), faults=list(faults), seed=seed,
-                                rates=rates)
+                                rates=rates, dialect=dialect)
         if captures_dir is None:
             raise ValueError("captures_dir is required for a new session")
         config = config or SimulationConfig()
@@ -256,6 +322,8 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
                              settings={"simulate": {"leds": leds, "size": list(size),
                                                     "faults": list(faults), "seed": seed,
                                                     "rates": dict(rates or {}),
+                                                    "dialect": dialect,
+                                                    "dialect_options": dict(dialect_options or {}),
                                                     "config": dataclasses.asdict(config)},
                                        "capture": None, "hot_folder": "hot"})
         run_seed = seed
@@ -269,9 +337,21 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
                              scene=simulated_scene(*size, seed=seed),
                              faults=[f for f in faults if f in CAMERA_FAULTS], rates=rates,
                              delay_s=config.camera_delay_s, late_s=config.late_s)
-    simulator = Simulator(leds=leds, faults=[f for f in faults if f in DOME_FAULTS], seed=seed,
-                          rates=rates, on_shutter=camera.trigger, boot_s=config.boot_s,
-                          slow_s=config.slow_s, unplug_s=config.unplug_s)
+    tethered = "SHUTTER" not in get_codec(dialect).verbs  # the host fires the camera itself
+    try:
+        simulator = Simulator(leds=leds, faults=[f for f in faults if f in DOME_FAULTS], seed=seed,
+                              rates=rates, on_shutter=None if tethered else camera.trigger,
+                              boot_s=config.boot_s, slow_s=config.slow_s,
+                              unplug_s=config.unplug_s, dialect=dialect,
+                              dialect_options=dialect_options)
+    except (TypeError, ValueError) as exc:
+        if session_dir is None:
+            raise
+        raise SessionError(f"{folder / SESSION_FILE}: settings.simulate: {exc}") from None
+    trigger = None
+    if tethered:
+        def trigger(pulse_ms: int) -> None:
+            camera.trigger(simulator.emitting(), pulse_ms)
     if not (folder / "simulator.json").exists():  # a resumed run has the same dome and scene
         camera.write_ground_truth(folder, dead_leds=list(simulator.dead_leds))
     render_s = camera.measure_render_s()
@@ -289,9 +369,10 @@ def simulate_capture(captures_dir=None, *, leds: int = 16, size: tuple[int, int]
                     "render_s": round(render_s, 3)}
         update_session(folder, settings=recorded)
     with camera, simulator as path:
-        with Dome.open(path, timeout=config.reply_timeout_s, ready_timeout=5.0) as dome:
+        with Dome.open(path, codec=dialect, timeout=config.reply_timeout_s,
+                       ready_timeout=5.0) as dome:
             sequencer = CaptureSequencer(dome, HotFolder(hot_dir, settle_s=config.settle_s),
-                                         folder, settings=settings)
+                                         folder, settings=settings, trigger=trigger)
             result = sequencer.run(progress=progress)
     result.counts.update({f"fault:{k}": v for k, v in simulator.counts().items()})
     for entry in camera.fault_log:
@@ -324,7 +405,8 @@ def _recorded_simulation(data: dict, path: Path):
         if not isinstance(rates, dict):
             raise ValueError(f"rates must be an object, got {rates!r}")
         size = check_simulation(leds=sim["leds"], size=tuple(size), faults=faults,
-                                seed=sim["seed"], rates=rates)
+                                seed=sim["seed"], rates=rates,
+                                dialect=sim.get("dialect", "rtidome"))
     except ValueError as exc:
         raise SessionError(f"{path}: settings.simulate: {exc}") from None
     if max(data["leds"]) > sim["leds"]:

@@ -104,11 +104,12 @@ class Dome:
         self._watchdog_ms: int | None = None
         self._resets = 0
         self._closed = False
+        self._quiet_until = 0.0  # the firmware reads nothing before then (busy in a delay)
 
     # -- construction ----------------------------------------------------------------------------
     @classmethod
     def open(cls, port: str | serial.SerialBase, *, codec: Codec | str | None = None,
-             baudrate: int = 115200, timeout: float = 0.5, retries: int = 3,
+             baudrate: int | None = None, timeout: float = 0.5, retries: int = 3,
              ready_timeout: float = 3.0, watchdog_ms: int | None = None,
              on_exchange: ExchangeHook | None = None) -> Dome:
         """Open ``port``, wait until the dome answers the handshake, and return the driver.
@@ -124,6 +125,8 @@ class Dome:
             _check_int("watchdog_ms", watchdog_ms, *WATCHDOG_RANGE_MS)
         if ready_timeout <= 0:
             raise ValueError(f"ready_timeout must be > 0 s, got {ready_timeout}")
+        codec = get_codec(codec)
+        baudrate = baudrate or codec.baudrate
         transport = SerialTransport(port, baudrate=baudrate)
         reopen = (lambda: SerialTransport(port, baudrate=baudrate)) if isinstance(port, str) else None
         dome = cls(transport, codec=codec, timeout=timeout, retries=retries,
@@ -160,6 +163,16 @@ class Dome:
         return self._watchdog_ms
 
     @property
+    def codec(self) -> Codec:
+        """Get the dialect's codec."""
+        return self._codec
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """Get what the dome can do (``shutter``, ``status``, ``watchdog``, ``level``...)."""
+        return self._info.capabilities if self._info is not None else frozenset()
+
+    @property
     def resets(self) -> int:
         """Measure how many firmware resets (ready banners) the driver has seen."""
         return self._resets
@@ -172,6 +185,10 @@ class Dome:
         if info.protocol != 1:
             raise DomeHandshakeError(f"dome on {self.port} speaks protocol {info.protocol}, need 1")
         self._info, self._n_leds = info, info.n_leds
+        setup = self._codec.setup_bytes()
+        if setup:
+            self._hook("sent", setup)
+            self._transport.write(setup)
         return info
 
     def handshake(self, *, ready_timeout: float = 3.0) -> DomeInfo:
@@ -219,13 +236,18 @@ class Dome:
         return self._codec.parse_status(self._exchange("STATUS"))
 
     def ping(self) -> None:
-        """Send a no-op that feeds the firmware watchdog."""
-        self._exchange("PING")
+        """Send a no-op that feeds the firmware watchdog (nothing, in a dialect without one)."""
+        if "PING" in self._codec.verbs:
+            self._exchange("PING")
 
     def set_watchdog(self, period_ms: int) -> None:
-        """Set the firmware watchdog: LEDs go off after ``period_ms`` without a host line."""
+        """Set the firmware watchdog: LEDs go off after ``period_ms`` without a host line.
+
+        A dialect without a watchdog only records the period (the keepalive rate).
+        """
         _check_int("period_ms", period_ms, *WATCHDOG_RANGE_MS)
-        self._exchange("WATCHDOG", period_ms)
+        if "WATCHDOG" in self._codec.verbs:
+            self._exchange("WATCHDOG", period_ms)
         self._watchdog_ms = period_ms
 
     def reset(self, *, ready_timeout: float = 5.0) -> DomeInfo:
@@ -247,7 +269,8 @@ class Dome:
             try:
                 self._transport = self._reopen()
                 return self._resync(max(0.5, deadline - time.monotonic()))
-            except (DomePortError, DomeDisconnectedError) as exc:
+            except (DomePortError, DomeDisconnectedError, DomeHandshakeError) as exc:
+                # a handshake error here is a dome still booting behind a port that came back
                 if time.monotonic() >= deadline:
                     raise DomeDisconnectedError(f"{exc}; gave up after {timeout:g} s") from exc
                 time.sleep(0.1)
@@ -308,15 +331,27 @@ class Dome:
     def _exchange(self, verb: str, *args: int, extra_wait: float = 0.0) -> Reply:
         if self._closed and verb != "ALLOFF":
             raise DomeDisconnectedError(f"dome on {self.port} is closed")
+        codec = self._codec
+        if verb not in codec.verbs:
+            raise DomeCommandError(10, f"the {codec.name} dialect has no {verb}", command=verb)
         request = Request(self._next_rid(), verb, tuple(args))
-        data = self._codec.encode(request)
+        data = codec.encode(request)
+        wait = self._timeout + extra_wait + codec.reply_wait(request)
+        if not data:  # the dialect has nothing to send for it (an LED that goes off by itself)
+            return Reply(request.rid, True)
         for _ in range(self._retries + 1):
+            if (idle := self._quiet_until - time.monotonic()) > 0:
+                time.sleep(idle)  # the firmware is in a delay: what it gets now is lost or glued
             self._hook("sent", data)
             self._transport.write(data)
-            reply = self._await(request, self._timeout + extra_wait)
+            if not codec.expects_reply(request):
+                self._quiet_until = time.monotonic() + codec.busy_after(request)
+                return Reply(request.rid, True)
+            reply = self._await(request, wait)
             if reply is None:
                 continue
             if reply.ok:
+                self._quiet_until = time.monotonic() + codec.busy_after(request)
                 return reply
             raise DomeCommandError(reply.code or 0, reply.text, command=str(request))
         self._hook("timeout", str(request))
@@ -328,7 +363,8 @@ class Dome:
         deadline = time.monotonic() + timeout
         codec = self._codec
         while (left := deadline - time.monotonic()) > 0:
-            line = self._transport.read_line(codec.terminator, timeout=left, max_len=codec.max_line)
+            line = self._transport.read_line(codec.terminators, timeout=left,
+                                             max_len=codec.max_line)
             if line is None:
                 return None
             try:
@@ -343,7 +379,7 @@ class Dome:
             if not message.ok and message.rid == 0 and message.code == 12:
                 self._hook("error", line)  # our line arrived mangled: resend now
                 return None
-            if codec.uses_request_ids and message.rid != request.rid:
+            if not codec.answers(request, message):
                 self._hook("stale", line)
                 continue
             self._hook("reply" if message.ok else "error", line)

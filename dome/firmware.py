@@ -179,6 +179,31 @@ class Firmware:
             return Reply(rid, True), 0.0
         return err(10, f"unknown command {verb}")  # pragma: no cover - decode_request filters
 
+    # -- what the simulator asks of every dialect's firmware model --------------------------------
+    #: A "drop-reply" fault loses the reply (False) or, in a dialect without replies, the command.
+    drops_commands = False
+
+    def split(self, buffer: bytes, *, idle_s: float, now: float) -> tuple[list[bytes], bytes]:
+        """Cut the received bytes into commands: here, lines. Return ``(frames, rest)``.
+
+        ``idle_s`` is how long the line has been silent (dialects framed by silence use it).
+        """
+        frames = []
+        while b"\n" in buffer:
+            line, _, buffer = buffer.partition(b"\n")
+            frames.append(line + b"\n")
+        return frames, buffer
+
+    def fault_point(self, frame: bytes) -> bool:
+        """Return whether a simulated fault may strike at this command (default: every one)."""
+        return True
+
+    def event(self, frame: bytes) -> str:
+        """Name a command for the fault schedule: its text without the request id."""
+        text = frame.decode("ascii", "backslashreplace").strip()
+        head, _, rest = text.partition(" ")
+        return rest if head.isdigit() else text
+
     def take_reset_request(self) -> bool:
         """Return True once after a RESET command was answered (the simulator then reboots)."""
         pending, self._pending_reset = self._pending_reset, False

@@ -77,8 +77,9 @@ class FrameIntake:
     def _arrived(self) -> None:
         """A file came: it is the oldest in-flight shot's (a camera delivers in order)."""
         if self._inflight:
-            shot = self._inflight.pop(0)
-            self._latencies = (self._latencies + [time.monotonic() - shot])[-8:]
+            shot, certain = self._inflight.pop(0)
+            if certain:  # a SHUTTER whose reply was lost may never have fired: no delay to learn
+                self._latencies = (self._latencies + [time.monotonic() - shot])[-8:]
 
     def _await_frame(self, timeout: float) -> tuple[FrameInfo, bytes] | str | None:
         """Return the first good new frame within ``timeout``; raise _Dark for a black one.

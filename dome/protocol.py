@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import importlib
 import re
 from typing import ClassVar
 
@@ -140,6 +141,37 @@ class Codec(abc.ABC):
     terminator: ClassVar[bytes] = b"\n"
     uses_request_ids: ClassVar[bool] = True
     max_line: ClassVar[int] = 256
+    #: The verbs the dialect can send; the driver skips PING and WATCHDOG when they are missing.
+    verbs: ClassVar[frozenset[str]] = frozenset(VERBS)
+    #: Line speed the dialect's firmware expects.
+    baudrate: ClassVar[int] = 115200
+    #: True when an LED goes off by itself after a while (the sequencer switches it on per shot).
+    self_timed_leds: ClassVar[bool] = False
+
+    @property
+    def terminators(self) -> tuple[bytes, ...]:
+        """Get the byte strings that end a received message (default: :attr:`terminator`)."""
+        return (self.terminator,)
+
+    def expects_reply(self, request: Request) -> bool:
+        """Return False for a command the dome never answers (the driver then only writes it)."""
+        return True
+
+    def answers(self, request: Request, message: Reply) -> bool:
+        """Return whether ``message`` is the reply that completes ``request``."""
+        return not self.uses_request_ids or message.rid == request.rid
+
+    def reply_wait(self, request: Request) -> float:
+        """Return the seconds the firmware itself takes before it answers ``request``."""
+        return 0.0
+
+    def busy_after(self, request: Request) -> float:
+        """Return the seconds after the reply during which the firmware reads nothing."""
+        return 0.0
+
+    def setup_bytes(self) -> bytes:
+        """Return bytes to write after every successful handshake (port directions...)."""
+        return b""
 
     @abc.abstractmethod
     def encode(self, request: Request) -> bytes:
@@ -327,6 +359,11 @@ def get_codec(codec: str | Codec | None = None) -> Codec:
         return RtiDomeCodec()
     if isinstance(codec, Codec):
         return codec
+    if codec not in _CODECS:
+        try:  # the open controllers' dialects register themselves on first use
+            importlib.import_module("dome.dialects").load(codec)
+        except ValueError:
+            pass
     if codec not in _CODECS:
         raise ValueError(f"codec must be one of {sorted(_CODECS)}, got {codec!r}")
     return _CODECS[codec]()

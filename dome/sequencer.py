@@ -22,6 +22,11 @@ Invariants that make a lost reply, a reset, a pulled cable or a flaky camera har
 * A link error (timeout, reset banner, disconnect) makes the driver recover (handshake, reopen
   the port) and the LED is switched on again before the next shot.
 * A kept frame is never overwritten (``os.link`` refuses an existing name).
+* A dome of another dialect (:mod:`dome.dialects`) changes only how the LEDs are asked: one
+  without a shutter cable has the camera fired by ``trigger`` (the host), one whose LEDs go off
+  by themselves has its LED switched on again before every shot, one without a status query
+  has a dark frame taken as a lost ON (on again; three dark frames, not two, make it dead).
+  In every dialect the frame counts only when the camera's verified file for the shot is in.
 
 The camera's side (timing, verification, late files) is :class:`dome.intake.FrameIntake`, the
 link's side (journaled commands, keepalives, recovery) :class:`dome.recovery.LinkRecovery`.
@@ -72,11 +77,20 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
         Default: the settings recorded in session.json under ``capture``, else the defaults.
     retry_dead : bool
         Shoot LEDs found dead in an earlier run again.
+    trigger : callable, optional
+        ``trigger(pulse_ms)`` fires the camera from the host (tethering), for a dome whose dialect
+        has no shutter cable (no ``shutter`` capability); its files are then the only evidence.
     """
 
     def __init__(self, dome: Dome, hot_folder: HotFolder | str | os.PathLike, session_dir,
                  leds: Sequence[int] | None = None, *, settings: CaptureSettings | None = None,
-                 retry_dead: bool = False) -> None:
+                 retry_dead: bool = False, trigger: Callable[[int], None] | None = None) -> None:
+        # a dome that has not said what it can (no handshake yet) is taken to have a shutter
+        shutter = dome.info is None or "shutter" in dome.capabilities
+        if not shutter and trigger is None:
+            raise CaptureError(f"the dome on {dome.port} has no shutter cable "
+                               f"({dome.codec.name} dialect): the camera needs a trigger")
+        self.trigger = None if shutter else trigger
         self.session_dir = Path(session_dir)
         data = load_session(self.session_dir)
         if leds is not None and list(leds) != data["leds"]:
@@ -102,8 +116,10 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
         self._dead: list[int] = []
         self._captured: list[int] = []
         self._last_shot = 0.0
+        self._lit_led: int | None = None  # the LED being shot, switched on again after a recovery
         self._last_check = ""
-        self._inflight: list[float] = []  # monotonic times of shots whose file has not come
+        # (monotonic time, fired for sure) of each shot whose file has not come
+        self._inflight: list[tuple[float, bool]] = []
         self._latencies: list[float] = []  # recent shot-to-file delays (oldest shot first)
 
     # -- the run ---------------------------------------------------------------------------------
@@ -216,22 +232,28 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
                 if not light_on:
                     self.dome.led_on(led, level=s.level)
                     light_on = True
+                    self._lit_led = led  # a keepalive's recovery switches it on again
                 maybe_fired += 1
                 self._fire(led, fired)
                 fired += 1
+                if self.dome.codec.self_timed_leds:
+                    light_on = False  # it goes off by itself: switched on again for a reshoot
                 found = self._await_frame(self.frame_timeout())
             except _Dark as dark:
                 received += 1
-                if not self._guard(lambda: led in self.dome.status().lit):
+                lit = self._led_is_lit(led)
+                if lit is False:
                     self._journal.append("led-found-off", led=led)
                     light_on = False
                     continue
+                if lit is None:  # no status query: the ON may have been lost, send it again
+                    light_on = False
                 strikes += 1
                 self.counts["dark_strikes"] += 1
                 evidence.append((dark.info, dark.data))
                 self._journal.append("dark-frame-for-led", led=led, source=str(dark.info.path),
                                      sha256=dark.info.sha256, signal=round(dark.info.signal, 6))
-                if strikes >= 2:
+                if strikes >= (2 if lit else 3):
                     self._declare_dead(led, evidence)
                     outcome = "dead"
                     break
@@ -254,6 +276,7 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
         if outcome == "failed":
             self._journal.append("led-failed", led=led, shots=fired)
         self.counts["reshoots"] += max(0, fired - 1)
+        self._lit_led = None
         self._guard(lambda: self.dome.led_off(led))
         if maybe_fired > received:
             self._drain(maybe_fired - received, led)
@@ -263,8 +286,18 @@ class CaptureSequencer(FrameIntake, LinkRecovery):
         self.counts["shots"] += 1
         self._journal.append("shot", led=led, attempt=previous + 1)
         self._last_shot = time.monotonic()
-        self._inflight.append(self._last_shot)
-        self.dome.shutter(pulse_ms=self.settings.pulse_ms)
+        self._inflight.append((self._last_shot, False))
+        if self.trigger is not None:
+            self.trigger(self.settings.pulse_ms)
+        else:
+            self.dome.shutter(pulse_ms=self.settings.pulse_ms)
+        self._inflight[-1] = (self._last_shot, True)
+
+    def _led_is_lit(self, led: int) -> bool | None:
+        """Ask the dome whether ``led`` is on; None when its dialect has no status query."""
+        if self.dome.info is not None and "status" not in self.dome.capabilities:
+            return None
+        return self._guard(lambda: led in self.dome.status().lit)
 
     # -- keeping frames --------------------------------------------------------------------------
     def _store(self, name: str, data: bytes) -> Path:

@@ -6,7 +6,9 @@ a stable symlink (like ``/dev/serial/by-id/...``), so a simulated cable pull —
 and a new one appears after a while — looks to the host exactly like a real one: I/O errors,
 then the same path works again.
 
-Faults (``faults=``) are drawn per received line with a seeded generator:
+Faults (``faults=``) are drawn per received line by a :class:`~dome.schedule.FaultSchedule`:
+the same seed gives the same fault to the same command (its text without the request id, the
+LEDs lit when it came, which try it is), however many keepalives came before it:
 
 =============  ==================================================================================
 drop-reply     the command is executed, its reply is lost
@@ -44,13 +46,13 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from dome.firmware import Firmware
+from dome.kinds import DOME_FAULTS
+from dome.schedule import FaultSchedule
 
 __all__ = ["DOME_FAULTS", "DEFAULT_RATES", "Simulator"]
 
 log = logging.getLogger(__name__)
 
-#: Fault kinds the dome simulator injects.
-DOME_FAULTS = ("drop-reply", "garbage", "slow-reply", "reset", "unplug", "dead-led")
 #: Probability per received line of each fault, when enabled.
 DEFAULT_RATES = {"drop-reply": 0.06, "garbage": 0.06, "slow-reply": 0.05, "reset": 0.02,
                  "unplug": 0.015}
@@ -93,6 +95,10 @@ class Simulator:
         :meth:`dome.camera.SimulatedCamera.trigger`).
     boot_s, slow_s, unplug_s : float
         Boot time before the banner, lateness of a slow reply, time a pulled cable stays out.
+    dialect : str
+        The firmware to simulate: ``rtidome`` or one of :data:`dome.dialects.DIALECTS`.
+    dialect_options : dict, optional
+        Keyword arguments of that dialect's firmware model (:func:`dome.dialects.make_firmware`).
     """
 
     def __init__(self, *, leds: int = 48, faults: Iterable[str] = (), seed: int = 0,
@@ -100,7 +106,8 @@ class Simulator:
                  dead_leds: Iterable[int] | None = None,
                  on_shutter: Callable[[dict[int, int], int], None] | None = None,
                  boot_s: float = 0.2, slow_s: float = 0.8, unplug_s: float = 0.6,
-                 model: str = "RTIDOME-SIM", version: str = "1.0.0") -> None:
+                 model: str = "RTIDOME-SIM", version: str = "1.0.0", dialect: str = "rtidome",
+                 dialect_options: dict | None = None) -> None:
         faults = tuple(faults)
         unknown = sorted(set(faults) - set(DOME_FAULTS))
         if unknown:
@@ -117,9 +124,18 @@ class Simulator:
         self.faults = faults
         self.rates = {k: v for k, v in {**DEFAULT_RATES, **(rates or {})}.items() if k in faults}
         self.limits = {**DEFAULT_LIMITS, **(limits or {})}
+        self.schedule = FaultSchedule(seed, self.rates, self.limits)
+        self._last_line, self._tries = b"", 0
         self.slow_s, self.unplug_s = float(slow_s), float(unplug_s)
-        self.firmware = Firmware(n_leds=leds, model=model, version=version,
-                                 dead_leds=self.dead_leds, on_shutter=on_shutter, boot_s=boot_s)
+        if dialect == "rtidome":
+            self.firmware = Firmware(n_leds=leds, model=model, version=version,
+                                     dead_leds=self.dead_leds, on_shutter=on_shutter, boot_s=boot_s)
+        else:
+            from dome.dialects import make_firmware
+            self.firmware = make_firmware(dialect, n_leds=leds, dead_leds=self.dead_leds,
+                                          on_shutter=on_shutter, boot_s=boot_s,
+                                          **(dialect_options or {}))
+        self.dialect = dialect
         self.fault_log: list[dict] = []
         self._forced: list[str] = []
         self._actions: list[tuple[str, float]] = []
@@ -175,9 +191,13 @@ class Simulator:
 
     # -- manual fault triggers (tests) -----------------------------------------------------------
     def inject(self, kind: str) -> None:
-        """Force fault ``kind`` (drop-reply, garbage, slow-reply, reset, unplug) on the next line."""
-        if kind not in DOME_FAULTS or kind == "dead-led":
-            raise ValueError(f"kind must be one of {DOME_FAULTS[:-1]}, got {kind!r}")
+        """Force fault ``kind`` (drop-reply, garbage, slow-reply, reset, unplug) on the next line.
+
+        Faults forced one after the other strike the lines that follow, in turn; ``"none"``
+        lets a line through, to place the next fault further on.
+        """
+        if (kind not in DOME_FAULTS or kind == "dead-led") and kind != "none":
+            raise ValueError(f"kind must be one of {DOME_FAULTS[:-1]} or 'none', got {kind!r}")
         with self._lock:
             self._forced.append(kind)
 
@@ -243,6 +263,7 @@ class Simulator:
     # -- the loop --------------------------------------------------------------------------------
     def _run(self) -> None:
         pending = b""
+        last_rx = time.monotonic()
         fw = self.firmware
         while not self._stop.is_set():
             now = time.monotonic()
@@ -267,10 +288,14 @@ class Simulator:
             except OSError:  # nobody has the slave open any more: nothing to read
                 chunk = b""
                 time.sleep(0.005)
-            pending += chunk
-            while b"\n" in pending and self._master >= 0:
-                line, _, pending = pending.partition(b"\n")
-                self._on_line(line + b"\n", time.monotonic())
+            if chunk:
+                pending += chunk
+                last_rx = now
+            frames, pending = fw.split(pending, idle_s=now - last_rx, now=now)
+            for frame in frames:
+                if self._master < 0:
+                    break
+                self._on_line(frame, time.monotonic())
             if len(pending) > 4 * fw.codec.max_line:
                 pending = b""
             now = time.monotonic()
@@ -284,32 +309,46 @@ class Simulator:
                 except OSError:
                     pass
 
-    def _draw(self) -> str | None:
+    def _event(self, line: bytes) -> str:
+        """Name a received line as the fault schedule sees it: no request id, the lit LEDs, the try.
+
+        A resend of the same line (a lost reply) is the next try of the same event; the request id,
+        which the driver picks at random, is left out so that it cannot change the schedule.
+        """
+        content = self.firmware.event(line)
+        self._tries = self._tries + 1 if line == self._last_line else 0
+        self._last_line = line
+        lit = ",".join(map(str, sorted(self.firmware.lit)))
+        return f"{content}|lit={lit}|try={self._tries}"
+
+    def _draw(self, line: bytes) -> tuple[str | None, str]:
+        event = self._event(line)
         with self._lock:
             if self._forced:
-                return self._forced.pop(0)
-        for kind, rate in self.rates.items():
-            if self._rng.random() < rate:
-                if self.counts().get(kind, 0) < self.limits.get(kind, 10**9):
-                    return kind
-        return None
+                kind = self._forced.pop(0)
+                return (None if kind == "none" else kind), event
+        return self.schedule.draw(event), event
 
-    def _log(self, kind: str, detail: str) -> None:
-        self.fault_log.append({"fault": kind, "detail": detail, "t": time.monotonic()})
+    def _log(self, kind: str, detail: str, event: str = "") -> None:
+        self.fault_log.append({"fault": kind, "detail": detail, "event": event,
+                               "t": time.monotonic()})
         log.info("simulated fault %s (%s)", kind, detail)
 
     def _on_line(self, line: bytes, now: float) -> None:
         fw = self.firmware
-        kind = self._draw() if fw.ready else None
+        kind, event = self._draw(line) if fw.ready and fw.fault_point(line) else (None, "")
         text = line.decode("ascii", "replace").strip()
         if kind == "unplug":
-            self._log(kind, text)
+            self._log(kind, text, event)
             self._pull(now, self.unplug_s)
             return
         if kind == "reset":
-            self._log(kind, text)
+            self._log(kind, text, event)
             self._outbox.clear()
             fw.boot(now=now)
+            return
+        if kind == "drop-reply" and fw.drops_commands:  # no reply to lose: the command is lost
+            self._log(kind, text, event)
             return
         result = fw.handle(line, now=now)
         if result is None:
@@ -320,18 +359,32 @@ class Simulator:
             self._outbox_after_reset(now)
             return
         if kind == "drop-reply":
-            self._log(kind, text)
+            self._log(kind, text, event)
+            return
+        if not reply:  # a command this dialect never answers
+            if kind == "garbage":
+                self._log(kind, text, event)
+                self._send(now, self._noise(event, kind) + b"\r\n")
             return
         if kind == "garbage":
-            self._log(kind, text)
-            noise = bytes(self._rng.choice(range(256)) for _ in range(self._rng.randint(3, 24)))
-            noise = noise.replace(b"\n", b"\xff")
-            variant = self._rng.randrange(3)
+            self._log(kind, text, event)
+            rng = self.schedule.rng(event, kind)
+            noise = self._noise(event, kind)
+            variant = rng.randrange(3)
             reply = (noise + b"\n" + reply, noise + b"\n", noise + reply)[variant]
         if kind == "slow-reply":
-            self._log(kind, text)
+            self._log(kind, text, event)
             delay += self.slow_s
         self._send(now + delay, reply)
+
+    def _noise(self, event: str, kind: str) -> bytes:
+        rng = self.schedule.rng(event, kind + "-bytes")
+        noise = bytes(rng.randrange(256) for _ in range(rng.randint(3, 24)))
+        return noise.replace(b"\n", b"\xff")
+
+    def emitting(self) -> dict[int, int]:
+        """Return the LEDs that give light now ``{index: level}`` (what a tethered camera sees)."""
+        return dict(self.firmware.emitting)
 
     def _outbox_after_reset(self, now: float) -> None:
         # flush the OK first, then reboot; the banner follows after boot_s

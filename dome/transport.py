@@ -56,17 +56,21 @@ class Transport(abc.ABC):
         except _LINK_ERRORS as exc:
             raise DomeDisconnectedError(f"write to {self.name} failed: {exc}") from exc
 
-    def read_line(self, terminator: bytes, *, timeout: float, max_len: int = 256) -> bytes | None:
+    def read_line(self, terminator: bytes | tuple[bytes, ...], *, timeout: float,
+                  max_len: int = 256) -> bytes | None:
         """Return the next line (terminator included), or ``None`` when ``timeout`` s pass first.
 
-        A run of ``max_len`` bytes without a terminator is returned as one (junk) line, so a noisy
-        link can never grow the buffer without bound.
+        ``terminator`` may be a tuple: the line then ends at the first of them. A run of
+        ``max_len`` bytes without a terminator is returned as one (junk) line, so a noisy link
+        can never grow the buffer without bound.
         """
         deadline = time.monotonic() + timeout
+        ends = (terminator,) if isinstance(terminator, bytes) else tuple(terminator)
         while True:
-            end = self._buffer.find(terminator)
+            found = [(i, len(t)) for t in ends if (i := self._buffer.find(t)) >= 0]
+            end, size = min(found) if found else (-1, 0)
             if end >= 0 or len(self._buffer) >= max_len:
-                cut = end + len(terminator) if end >= 0 else max_len
+                cut = end + size if end >= 0 else max_len
                 line = bytes(self._buffer[:cut])
                 del self._buffer[:cut]
                 log.debug("READ %r", line)
@@ -113,6 +117,22 @@ class Transport(abc.ABC):
         """Release the link; further calls fail."""
 
 
+def _open_problem(exc: BaseException) -> str:
+    """Why a port did not open, once: pyserial wraps the OS error's text in its own message.
+
+    Examples
+    --------
+    >>> _open_problem(OSError(2, "No such file or directory"))
+    'No such file or directory'
+    >>> _open_problem(ValueError("bad baud rate"))
+    'bad baud rate'
+    """
+    errno_ = getattr(exc, "errno", None)
+    if errno_:
+        return os.strerror(errno_)
+    return str(exc)
+
+
 class SerialTransport(Transport):
     """A pyserial link.
 
@@ -144,7 +164,7 @@ class SerialTransport(Transport):
                 self._serial = serial.serial_for_url(port, baudrate=baudrate, timeout=timeout,
                                                      write_timeout=2.0)
             except (serial.SerialException, OSError, ValueError) as exc:
-                raise DomePortError(f"cannot open dome port {port}: {exc}") from exc
+                raise DomePortError(f"cannot open dome port {port}: {_open_problem(exc)}") from exc
         else:
             raise TypeError(f"port must be a device path, URL or serial object, got {port!r}")
 

@@ -10,6 +10,13 @@ On the simulated dome and camera (a pty firmware simulator, DNGs of a synthetic 
     rtiflow capture --simulate --leds 16 --faults drop-reply,unplug,missed-shot --out captures
     rtiflow capture --simulate --resume captures/20260101-101500
 
+A dome of another dialect (``--dialect rtipy|rti-v1|usbio24``, docs/dome-protocol.md §9); one
+without a shutter cable fires the camera with ``--trigger-command`` (run once per shot)::
+
+    rtiflow capture --port /dev/ttyACM0 --dialect rti-v1 --profile dome.json --hot-folder ~/tether --out captures
+    rtiflow capture --port /dev/ttyUSB0 --dialect usbio24 --trigger-command "gphoto2 --trigger-capture" ...
+    rtiflow capture --simulate --dialect usbio24 --leds 16 --out captures   # the board's simulator
+
 The session folder is printed on stdout as soon as it exists; the progress bar and the summary
 go to stderr. Exit code 0 when every LED has a frame (dead LEDs are named), 1 when some are
 still missing (resume), 2 with one line on a bad option, a bad profile, an unreachable port or a
@@ -38,21 +45,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import shlex
 import sys
 from pathlib import Path
 
-from calib.profile import read_profile
-from dome.camera import check_simulated_size
-from dome.capture import (ALL_FAULTS, MAX_SEED, capture, resume_session, simulate_capture,
-                          start_session)
-from dome.driver import Dome
-from dome.errors import DomePortError
-from dome.sequencer import CaptureSettings
-from dome.session import MAX_LEDS, check_session_id, load_session
-from dome.transport import check_port as check_port_name
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, defaults
 from flows.errors import FlowsError, OptionError
-from flows.progress import progress_bar
+
+# Nothing heavy at the top (numpy, pyserial, dome, calib): ``rtiflow --help`` stays fast. The
+# two light name lists below are read when the parser is built; the rest where it is used.
 
 #: Longest ``--object`` / ``--operator`` text.
 MAX_LABEL = 200
@@ -70,6 +71,8 @@ def parse_size(text: str, *, option: str = "--size") -> tuple[int, int]:
     >>> parse_size("160x120")
     (160, 120)
     """
+    from dome.camera import check_simulated_size
+
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -88,6 +91,8 @@ def parse_faults(text: str | None, *, option: str = "--faults") -> list[str]:
     >>> parse_faults("unplug, garbage"), parse_faults("")
     (['unplug', 'garbage'], [])
     """
+    from dome.kinds import ALL_FAULTS
+
     if not text:
         return []
     if text == "all":
@@ -107,6 +112,9 @@ def read_profile_leds(path: Path) -> tuple[list[int], dict]:
     CalibrationError
         The profile cannot be read (one line, exit code 2).
     """
+    from calib.profile import read_profile
+    from dome.session import MAX_LEDS
+
     profile = read_profile(path)
     leds = [int(i) for i in profile.leds]
     bad = [i for i in leds if not 1 <= i <= MAX_LEDS]
@@ -119,23 +127,33 @@ def read_profile_leds(path: Path) -> tuple[list[int], dict]:
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``capture`` parser."""
+    from dome.dialects import dialect_names
+    from dome.kinds import ALL_FAULTS
+
     parser = subparsers.add_parser(
         "capture", help="capture a session: one verified frame per LED (or --simulate)",
         description="Drive the dome LED by LED, fire the camera, wait for each new file in the "
         "hot folder, verify it and keep it as raw/led-NNN.*, with a journal that makes any "
         "interruption resumable.", formatter_class=HelpFormatter)
     parser.add_argument("--port", metavar="DEVICE_OR_URL", help="dome serial port or pyserial URL")
+    parser.add_argument("--dialect", choices=dialect_names(), default="rtidome",
+                        help="the dome's protocol (docs/dome-protocol.md)")
+    parser.add_argument("--trigger-command", metavar="CMD",
+                        help="program that fires the camera once per shot, for a dome without a "
+                             "shutter cable (rtipy, usbio24), e.g. 'gphoto2 --trigger-capture'")
     parser.add_argument("--profile", type=Path, metavar="PROFILE.json", help="dome profile (LEDs)")
     parser.add_argument("--hot-folder", type=Path, metavar="DIR", help="where the camera's files land")
     parser.add_argument("--out", type=Path, metavar="CAPTURES", help="folder for the new session")
     parser.add_argument("--dark", action="store_true", help="also shoot a dark frame (all LEDs off)")
     parser.add_argument("--resume", type=Path, metavar="SESSION_DIR", help="shoot what this session misses")
     parser.add_argument("--simulate", action="store_true", help="use the simulated dome and camera")
-    parser.add_argument("--leds", type=int, help="simulated dome: LED count (default 16)")
-    parser.add_argument("--size", default="160x120", metavar="WxH", help="simulated camera: frame size")
+    parser.add_argument("--leds", type=int, help=f"simulated dome: LED count (default: {defaults.LEDS}, or the dialect's most)")
+    parser.add_argument("--size", default=defaults.SIZE, metavar="WxH", help="simulated camera: frame size")
     parser.add_argument("--faults", metavar="KIND,...",
                         help=f"simulated faults: {', '.join(ALL_FAULTS)} or 'all'")
-    parser.add_argument("--seed", type=int, default=0, help="simulated faults and noise")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="simulated faults and noise: the same seed, the same faults "
+                             "(default 0)")
     parser.add_argument("--level", type=int, default=255, help="LED level 1..255")
     parser.add_argument("--pulse-ms", type=int, default=100, help="shutter pulse length")
     parser.add_argument("--frame-timeout", type=float, default=5.0, metavar="S",
@@ -176,6 +194,9 @@ def _check_folder_option(option: str, path: Path, *, must_exist: bool, what: str
 
 def check_port(port: str | None) -> None:
     """Refuse a ``--port`` that can never be a dome's (:func:`dome.transport.check_port`)."""
+    from dome.errors import DomePortError
+    from dome.transport import check_port as check_port_name
+
     if port is None:
         return
     try:
@@ -192,6 +213,9 @@ def check_options(args: argparse.Namespace) -> None:
     OptionError
         Naming the first bad option and its rule.
     """
+    from dome.kinds import MAX_SEED
+    from dome.session import MAX_LEDS, check_session_id
+
     if args.session_id is not None:
         try:
             check_session_id(args.session_id)
@@ -203,6 +227,13 @@ def check_options(args: argparse.Namespace) -> None:
     parse_faults(args.faults)
     if not 0 <= args.seed <= MAX_SEED:
         raise OptionError("--seed", f"must be in 0..{MAX_SEED}, got {args.seed}")
+    if args.simulate and args.leds is not None:
+        from dome.capture import DIALECT_LEDS
+
+        if args.leds > DIALECT_LEDS.get(args.dialect, MAX_LEDS):
+            raise OptionError("--leds", f"must be at most {DIALECT_LEDS[args.dialect]} for the "
+                                        f"{args.dialect} dialect, got {args.leds}")
+    trigger_argv(args)
     _capture_settings(args)
     _one_line("--object", args.object)
     _one_line("--operator", args.operator)
@@ -216,8 +247,24 @@ def check_options(args: argparse.Namespace) -> None:
     check_port(args.port)
 
 
+def trigger_argv(args: argparse.Namespace) -> list[str] | None:
+    """Return ``--trigger-command`` split into a program and its arguments (None if not given)."""
+    if args.trigger_command is None:
+        return None
+    try:
+        argv = shlex.split(args.trigger_command)
+    except ValueError as exc:
+        raise OptionError("--trigger-command", f"cannot be split into words: {exc}") from None
+    if not argv:
+        raise OptionError("--trigger-command", "must name a program")
+    return argv
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow capture``."""
+    from dome.session import load_session
+    from flows.progress import progress_bar
+
     check_options(args)
     if args.simulate:
         result = _run_simulated(args)
@@ -225,9 +272,13 @@ def run(args: argparse.Namespace) -> int:
         data = load_session(args.resume)
         if data["settings"].get("simulate"):
             raise OptionError("--resume", f"{args.resume} is a simulated session: add --simulate")
+        from dome.capture import capture, command_trigger
+
+        argv = trigger_argv(args)
         with progress_bar(f"capture {args.resume.name}") as report, _port_errors(args.port):
             result = capture(args.resume, port=args.port, hot_folder=args.hot_folder,
-                             progress=report, retry_dead=args.retry_dead, on_session=_announce)
+                             progress=report, retry_dead=args.retry_dead, on_session=_announce,
+                             trigger=command_trigger(argv) if argv else None)
     else:
         result = _run_dome(args)
     print(result.summary(), file=sys.stderr)
@@ -237,6 +288,8 @@ def run(args: argparse.Namespace) -> int:
 @contextlib.contextmanager
 def _port_errors(port: str | None):
     """Report a port that cannot be opened as a ``--port`` error (when the option was given)."""
+    from dome.errors import DomePortError
+
     try:
         yield
     except DomePortError as exc:
@@ -246,6 +299,10 @@ def _port_errors(port: str | None):
 
 
 def _run_simulated(args) -> object:
+    from dome.capture import resume_session, simulate_capture
+    from dome.session import load_session
+    from flows.progress import progress_bar
+
     if args.resume:
         data = load_session(args.resume)
         if not data["settings"].get("simulate"):
@@ -257,13 +314,23 @@ def _run_simulated(args) -> object:
         raise OptionError("--out", "CAPTURES is required for a new session")
     size, faults = parse_size(args.size), parse_faults(args.faults)
     with progress_bar("capture (simulated)") as report:
-        return simulate_capture(args.out, leds=16 if args.leds is None else args.leds, size=size,
+        return simulate_capture(args.out, leds=_default_leds(args) if args.leds is None else args.leds, size=size,
                                 faults=faults, seed=args.seed, dark=args.dark,
-                                session_id=args.session_id, progress=report, on_session=_announce)
+                                session_id=args.session_id, progress=report,
+                                dialect=args.dialect, on_session=_announce)
 
 
-def _capture_settings(args) -> CaptureSettings:
+def _default_leds(args) -> int:
+    """The simulated dome's LED count when ``--leds`` is not given: the default, within the dialect's most."""
+    from dome.capture import DIALECT_LEDS
+
+    return min(defaults.LEDS, DIALECT_LEDS.get(args.dialect, defaults.LEDS))
+
+
+def _capture_settings(args):
     """The sequencer's settings from the options, each checked on its own to name its flag."""
+    from dome.settings import CaptureSettings
+
     values = {"level": ("--level", args.level), "pulse_ms": ("--pulse-ms", args.pulse_ms),
               "frame_timeout_s": ("--frame-timeout", args.frame_timeout)}
     for field, (flag, value) in values.items():
@@ -275,6 +342,10 @@ def _capture_settings(args) -> CaptureSettings:
 
 
 def _run_dome(args) -> object:
+    from dome.capture import capture, start_session
+    from dome.driver import Dome
+    from flows.progress import progress_bar
+
     missing = [flag for flag, value in (("--port", args.port), ("--profile", args.profile),
                                         ("--hot-folder", args.hot_folder), ("--out", args.out))
                if not value]
@@ -282,14 +353,20 @@ def _run_dome(args) -> object:
         raise OptionError(missing[0], f"missing: a capture needs {', '.join(missing)} (or --simulate, or --resume)")
     leds, profile = read_profile_leds(args.profile)
     settings = _capture_settings(args)
-    with _port_errors(args.port), Dome.open(args.port) as dome:  # checked before any folder is made
-        if max(leds) > dome.n_leds:
+    argv = trigger_argv(args)
+    with _port_errors(args.port), Dome.open(args.port, codec=args.dialect) as dome:
+        if max(leds) > dome.n_leds:  # checked before any folder is made
             raise ProfileError(f"dome profile {args.profile} uses LED {max(leds)} but the dome on "
                                f"{args.port} has {dome.n_leds} LEDs")
+        if "shutter" not in dome.capabilities and not argv:
+            raise OptionError("--trigger-command", f"the {args.dialect} dome on {args.port} has no "
+                                                   f"shutter cable: give the command that fires "
+                                                   f"the camera")
     folder = start_session(args.out, leds=leds, port=args.port, hot_folder=args.hot_folder,
                            dark=args.dark, settings=settings, profile=profile,
                            object_name=args.object, operator=args.operator,
-                           session_id=args.session_id)
+                           session_id=args.session_id, dialect=args.dialect,
+                           trigger_command=argv)
     _announce(folder)
     with progress_bar(f"capture {folder.name}") as report:
         return capture(folder, progress=report)
