@@ -8,8 +8,19 @@ rough circles (2 px off, radius 3 % large, as ``--sphere`` gives them). Reports 
 (from the image centre), of each sphere's own direction, and the 3D position error as a
 percentage of the dome radius.
 
-Run: ``python benchmarks/bench_calib_synthetic.py [--quick]``; it also writes
-``benchmarks/results/calib_synthetic.md``.
+Glossy spheres (``--part glossy``): one glossy dielectric sphere (diffuse albedo 0.5 plus a
+Cook-Torrance lobe, radius 72 px) under lights at five elevations and four azimuths, for four
+roughnesses, seen through a lens blur of 1 px, exposed so the highlight clips, with sensor noise,
+the sRGB tone curve and 8-bit frames (``tone="srgb"``), and again as linear 16-bit frames. Rows are
+roughness x elevation; columns the mean and max error against the truth of each cue: the spot's centroid
+(what rtiflow gave before the lobe fit: the same numbers as the previous release), the fitted
+lobe's mirror point, the Lambertian shading of the disc, and the two combined; and the mean
+elevation and y errors of the centroid and of the combination (the signs of the real-data bias);
+and, for the sRGB frames, the sphere given exactly, given roughly and refined on its silhouette,
+and found automatically (fitted radius, centroid and combined errors).
+
+Run: ``python benchmarks/bench_calib_synthetic.py [--quick] [--part {all,scenes,glossy}]``; it
+writes ``benchmarks/results/calib_synthetic.md`` and ``calib_synthetic_glossy.md``.
 """
 
 from __future__ import annotations
@@ -23,8 +34,12 @@ from pathlib import Path
 import numpy as np
 
 from calib import Camera, calibrate
+from calib.errors import SphereNotFoundError
 from dome.scene import (
     Orthographic,
+    Scene,
+    expose,
+    lens_blur,
     Perspective,
     SphereSpec,
     add_noise,
@@ -84,10 +99,152 @@ def run(name, width, height, count, kind, lens, noise, jpeg, given=False):
     return row
 
 
+ROUGHNESS = (0.02, 0.05, 0.1, 0.2)
+ELEVATIONS = (20, 35, 50, 65, 80)
+#: The glossy frames: small, so that the whole table runs in a few minutes on two cores.
+GLOSSY_SIZE = (240, 200)
+CUES = ("centroid (before)", "lobe", "shading", "combined (after)")
+
+
+def glossy_lights(azimuths=4):
+    lights = []
+    for k, elevation in enumerate(ELEVATIONS):
+        for j in range(azimuths):
+            e, a = np.radians(elevation), np.radians(360.0 * j / azimuths + 15.0 * k)
+            lights.append((elevation, np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])))
+    return lights
+
+
+def glossy_stack(roughness, size, curve, seed=0, azimuths=4):
+    """Frames of one glossy sphere under the glossy lights: lens blur 1 px, clipped, noise."""
+    w, h = size
+    radius = 0.36 * h
+    scene = Scene(w, h, (SphereSpec((0.5 * h, 0.5 * w), radius, "glossy", roughness=roughness, albedo=0.5),),
+                  light_size_deg=0.5, background_albedo=0.15)
+    lights = glossy_lights(azimuths)
+    frames = []
+    for i, (_, light) in enumerate(lights):
+        image = lens_blur(render(scene, light), 1.0)
+        image = expose(image, exposure=0.9, curve=curve)
+        image = add_noise(image, 0.003, seed=seed + i)
+        frames.append(quantize(image, bits=8 if curve == "srgb" else 16))
+    return scene, lights, frames
+
+
+def elevation_errors(found, truth):
+    return np.degrees(np.arcsin(np.clip(found[:, 2], -1, 1)) - np.arcsin(truth[:, 2]))
+
+
+def glossy_rows(size, curve, spheres=True):
+    """Per roughness: the table's rows (one per elevation) and a summary row. With ``spheres``,
+    also calibrated with the sphere given roughly and refined, and found automatically."""
+    rows = []
+    for roughness in ROUGHNESS:
+        scene, lights, frames = glossy_stack(roughness, size, curve)
+        spec = scene.spheres[0]
+        tone = "srgb" if curve == "srgb" else "linear"
+        truth = np.array([l for _, l in lights])
+        start = time.perf_counter()
+        cal = calibrate(frames, spheres=[(spec.center[0], spec.center[1], spec.radius)], refine=False, tone=tone)
+        elapsed = time.perf_counter() - start
+        cues = cal.cues
+        columns = dict(zip(CUES, (cues.centroid[0], cues.highlight[0], cues.shading[0], cal.sphere_directions[0])))
+        errors = {k: angles(v, truth) for k, v in columns.items()}
+        elevations = np.array([e for e, _ in lights])
+        for elevation in ELEVATIONS:
+            pick = elevations == elevation
+            row = {"roughness": roughness, "elevation": elevation}
+            for k, e in errors.items():
+                row[k] = (np.nanmean(e[pick]), np.nanmax(e[pick]), int(np.isfinite(e[pick]).sum()))
+            row["d_elev"] = (np.nanmean(elevation_errors(columns[CUES[0]][pick], truth[pick])),
+                             np.nanmean(elevation_errors(columns[CUES[-1]][pick], truth[pick])))
+            row["shading sigma"] = np.nanmedian(cues.shading_sigma_deg[0][pick])
+            rows.append(row)
+        summary = {"roughness": roughness, "elevation": "all", "true": spec.radius,
+                   "overall": {k: (np.nanmean(e), np.nanmax(e)) for k, e in errors.items()},
+                   "dy": {k: np.nanmean(columns[k][:, 1] - truth[:, 1]) for k in (CUES[0], CUES[-1])},
+                   "s_per_frame": elapsed / len(frames), "valid": f"{int(cal.valid.sum())}/{len(frames)}",
+                   "spheres": {"given": (spec.radius, errors[CUES[0]], errors[CUES[-1]])}}
+        if spheres:
+            for label, given in (("refined", [(spec.center[0] + 1.5, spec.center[1] - 1.5, 1.02 * spec.radius)]),
+                                 ("found", None)):
+                try:
+                    other = calibrate(frames, spheres=given, tone=tone, detect_size=max(size))
+                except SphereNotFoundError:  # reported as a row of NaN
+                    summary["spheres"][label] = (np.nan, np.full(len(truth), np.nan), np.full(len(truth), np.nan))
+                    continue
+                summary["spheres"][label] = (other.spheres[0].radius, angles(other.cues.centroid[0], truth),
+                                             angles(other.sphere_directions[0], truth))
+        rows.append(summary)
+    return rows
+
+
+def _pair(values):
+    return f"{np.nanmean(values):.3f} / {np.nanmax(values):.3f}"
+
+
+def glossy_markdown(size, quick):
+    lines = ["# Light calibration on glossy spheres (dome.scene)", "",
+             f"Generated by `benchmarks/bench_calib_synthetic.py --part glossy{' --quick' if quick else ''}` on "
+             f"{datetime.date.today()}, on a 2-core machine shared with other jobs: one glossy sphere (GGX roughness "
+             f"alpha, diffuse albedo 0.5, F0 0.04, light disc 0.5 deg), radius {0.36 * size[1]:.0f} px in "
+             f"{size[0]}x{size[1]} frames, lens blur 1 px, highlights clipped, noise 0.003, "
+             f"{len(glossy_lights()) // len(ELEVATIONS)} lights per elevation. In the tables the sphere is given "
+             "exactly (not refined). Errors against the true direction, degrees, as mean / max; `n` = lights with "
+             "a shading cue. `centroid (before)` is the spot's centroid, what rtiflow gave before the lobe fit (with "
+             "today's spot detection: the release before it rejected most frames at 20-35 deg on these spheres); "
+             "`combined (after)` what it gives now. `d_elev` = mean elevation error (negative: too low).", ""]
+    for curve, label, spheres in (("srgb", "sRGB tone curve, 8-bit (calibrated with tone=\"srgb\")", True),
+                                  ("linear", "linear, 16-bit", False)):
+        lines += [f"## {label}", "",
+                  "| alpha | elev ° | centroid (before) | lobe | shading (n) | combined (after) | d_elev before / after | shading sigma ° |",
+                  "| ---: | ---: | --- | --- | --- | --- | --- | ---: |"]
+        summary = []
+        sphere_lines = []
+        for row in glossy_rows(size, curve, spheres=spheres):
+            if row["elevation"] == "all":
+                o = row["overall"]
+                summary.append(f"- alpha {row['roughness']}: all {row['valid']} lights: " + ", ".join(
+                    f"{k} {m:.3f} / {x:.3f}" for k, (m, x) in o.items()) +
+                    f"; mean y error before {row['dy'][CUES[0]]:+.4f}, after {row['dy'][CUES[-1]]:+.4f}; "
+                    f"{row['s_per_frame']:.2f} s per frame")
+                for which, (radius, before, after) in row["spheres"].items():
+                    sphere_lines.append(f"| {row['roughness']} | {which} | {radius:.2f} ({row['true']:.1f}) | "
+                                        f"{_pair(before)} | {_pair(after)} |")
+                continue
+            cells = []
+            for k in CUES:
+                m, x, n = row[k]
+                cells.append(f"{m:.3f} / {x:.3f}" + (f" ({n})" if k == "shading" else ""))
+            b, a = row["d_elev"]
+            lines.append(f"| {row['roughness']} | {row['elevation']} | " + " | ".join(cells) +
+                         f" | {b:+.3f} / {a:+.3f} | {row['shading sigma']:.3f} |")
+            print(lines[-1], flush=True)
+        lines += [""] + summary + [""]
+        if spheres:
+            lines += ["The sphere given exactly, given roughly (1.5 px off, radius 2 % large) and refined on its "
+                      "silhouette, and found automatically: fitted radius (true), and the error of the centroid "
+                      "and of the combined direction on that sphere, mean / max over all lights.", "",
+                      "| alpha | sphere | radius px (true) | centroid (before) | combined (after) |",
+                      "| ---: | --- | ---: | --- | --- |"] + sphere_lines + [""]
+        print("\n".join(summary + sphere_lines), flush=True)
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller images and fewer lights")
+    parser.add_argument("--part", choices=("all", "scenes", "glossy"), default="all", help="which tables to run")
     args = parser.parse_args()
+    results = Path(__file__).resolve().parent / "results"
+    if args.part in ("all", "glossy"):
+        size = (160, 140) if args.quick else GLOSSY_SIZE
+        lines = glossy_markdown(size, args.quick)
+        if not args.quick:
+            (results / "calib_synthetic_glossy.md").write_text("\n".join(lines))
+            print(f"wrote {results / 'calib_synthetic_glossy.md'}")
+    if args.part == "glossy":
+        return
     w, h, n = (1200, 900, 16) if args.quick else (2000, 1500, 36)
     scenarios = [
         ("directional, orthographic, clean 16-bit", "directional", None, 0.0, False),
@@ -108,7 +265,7 @@ def main() -> None:
         lines.append(f"- {name}: {text}")
         print(lines[-1])
     if not args.quick:
-        out = Path(__file__).resolve().parent / "results" / "calib_synthetic.md"
+        out = results / "calib_synthetic.md"
         out.write_text("\n".join(lines) + "\n")
         print(f"wrote {out}")
 

@@ -1,8 +1,10 @@
 """Light calibration from reflective spheres, .dome files, dome profiles (``.lp`` files: :mod:`formats.lp`).
 
 The pipeline (:func:`calibrate`) finds chrome or black glossy spheres in a stack, fits their
-silhouettes, finds each frame's highlight, turns it into a light direction (orthographic or
-perspective camera) and, with two spheres or more, triangulates 3D light positions.
+silhouettes, finds each frame's highlight (a fitted specular lobe's mirror point on a glossy
+sphere), turns it into a light direction (orthographic or perspective camera), combines it
+with the Lambertian shading of the disc by their uncertainties (:mod:`calib.cues`) and, with
+two spheres or more, triangulates 3D light positions.
 Pixel coordinates are ``(row, col)``; lights are unit vectors in the dome frame (x image right,
 y image top, z toward the camera).
 """
@@ -22,7 +24,7 @@ from calib.errors import (
 )
 from calib.geometry import CurveFit, fit_circle, fit_ellipse
 from calib.highlight import FailedHighlight, Highlight, find_highlight
-from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
+from calib.io import ImageStack, led_indices, list_images, read_calib_document, read_image, read_lens
 from calib.profile import (
     DomeProfile,
     add_profile_version,
@@ -74,6 +76,7 @@ __all__ = [
     "patch_gains",
     "profile_from_calibration",
     "profile_versions",
+    "read_calib_document",
     "read_dome",
     "read_image",
     "read_lens",

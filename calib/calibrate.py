@@ -6,7 +6,9 @@ when none are given; once to crop around the spheres), and never holds more than
 
 It runs six stages, plain functions of plain data: the arguments and frames checked, the
 spheres found or taken as given, and the crops read (:mod:`calib.frames`); then the spheres
-fitted on their silhouettes (:func:`refine_spheres`), the highlights found and made one direction per frame, and the gains
+fitted on their silhouettes (:func:`refine_spheres`), each sphere's two cues of each light (the
+highlight, corrected for a glossy lobe, and the shading of the disc: :mod:`calib.cues`)
+combined by their uncertainties and made one direction per frame, and the gains
 (:mod:`calib.lights`).
 
 Examples
@@ -34,6 +36,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from calib.cues import TONES, linearise
 from calib.direction import Camera, sphere_geometry
 from calib.errors import SphereNotFoundError
 from calib.frames import FrameReader, SphereCrop, check_arguments, cut_by_frame, read_crops, sphere_guesses
@@ -45,7 +48,7 @@ from calib.silhouette import Sphere, fit_silhouette
 # --------------------------------------------------------------------------- 3. silhouettes
 
 
-def fit_guess(crop: SphereCrop, *, refine: bool = True) -> Sphere | None:
+def fit_guess(crop: SphereCrop, *, refine: bool = True, tone: str = "linear") -> Sphere | None:
     """Fit one sphere on its silhouette in its crops (:func:`calib.silhouette.fit_silhouette`).
 
     A found (``auto``) sphere is always fitted, a given one only with ``refine``; a ``user``
@@ -58,6 +61,10 @@ def fit_guess(crop: SphereCrop, *, refine: bool = True) -> Sphere | None:
         The guess and its crops.
     refine : bool
         Whether to fit a given sphere.
+    tone : {"linear", "srgb"}
+        The frames' tone curve, undone before the fit (:func:`calib.cues.linearise`): the sRGB
+        curve steepens the dark side of a blurred edge and flattens the bright one, which moves
+        the half-way crossing outward on a bright glossy sphere (0.33 px on a 72 px one).
 
     Returns
     -------
@@ -78,6 +85,7 @@ def fit_guess(crop: SphereCrop, *, refine: bool = True) -> Sphere | None:
         return guess
     local = crop.local
     user = guess.source == "user"
+    stack = linearise(stack, tone)
     maximum, median = stack.max(axis=0), np.median(stack, axis=0)
     source = "user-refined" if user else guess.source
     fitted = fit_silhouette(maximum, median, local.center, local.radius,
@@ -98,7 +106,7 @@ def fit_guess(crop: SphereCrop, *, refine: bool = True) -> Sphere | None:
 
 
 def refine_spheres(crops: Sequence[SphereCrop], image_shape, camera: Camera = Camera(), *,
-                   refine: bool = True) -> tuple[list[SphereCrop], list[str]]:
+                   refine: bool = True, tone: str = "linear") -> tuple[list[SphereCrop], list[str]]:
     """Fit every sphere on its silhouette (:func:`fit_guess`), drop those it cannot use, place
     the rest in 3D (:func:`calib.direction.sphere_geometry`).
 
@@ -110,6 +118,8 @@ def refine_spheres(crops: Sequence[SphereCrop], image_shape, camera: Camera = Ca
     camera : Camera
     refine : bool
         Whether to fit given spheres (found ones always are).
+    tone : {"linear", "srgb"}
+        The frames' tone curve (see :func:`fit_guess`).
 
     Returns
     -------
@@ -135,7 +145,7 @@ def refine_spheres(crops: Sequence[SphereCrop], image_shape, camera: Camera = Ca
     kept, dropped = [], []
     for crop in crops:
         guess = crop.sphere
-        sphere = fit_guess(crop, refine=refine)
+        sphere = fit_guess(crop, refine=refine, tone=tone)
         if sphere is None:
             dropped.append(f"the silhouette at row {guess.center[0]:.0f}, col {guess.center[1]:.0f} could not be fitted")
             continue
@@ -166,6 +176,7 @@ def calibrate(
     detect_size: int = 1024,
     white_patch: tuple[int, int, int, int] | None = None,
     dome_radius_mm: float | None = None,
+    tone: str = "linear",
     progress: Callable[[int, int], None] | None = None,
 ) -> Calibration:
     """Calibrate the light of every frame from the reflective spheres it shows.
@@ -199,6 +210,9 @@ def calibrate(
         one sphere sees is then placed where that sphere's ray meets the dome, and its direction
         taken from the centre. With two spheres or more the radius defaults to the median
         distance of the triangulated lights.
+    tone : {"linear", "srgb"}
+        The frames' tone curve: ``linear`` for developed RAW frames (values proportional to
+        light), ``srgb`` for camera JPEGs; undone before the lobe and shading fits.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame read.
 
@@ -215,14 +229,16 @@ def calibrate(
     CalibrationError
         Frames of different sizes.
     """
+    if tone not in TONES:
+        raise ValueError(f"tone must be one of {TONES}, not {tone!r}")
     names, given = check_arguments(len(frames), names=names, spheres=spheres, min_lights=min_lights,
                                    pixel_size_mm=pixel_size_mm, dome_radius_mm=dome_radius_mm)
     reader = FrameReader(frames, names, total=len(names) * (1 if given else 2), progress=progress)
-    guesses = sphere_guesses(reader, given, detect_size)
+    guesses = sphere_guesses(reader, given, detect_size, tone)
     crops = read_crops(reader, guesses, white_patch)
     image_shape = crops.image_shape
-    kept, dropped = refine_spheres(crops.spheres, image_shape, camera, refine=refine)
-    found = find_highlights(kept, camera, image_shape, max_radius=max_radius)
+    kept, dropped = refine_spheres(crops.spheres, image_shape, camera, refine=refine, tone=tone)
+    found = find_highlights(kept, camera, image_shape, max_radius=max_radius, tone=tone)
     lights = solve_lights(found, names, min_lights=min_lights, pixel_size_mm=pixel_size_mm, dome_radius_mm=dome_radius_mm)
     final = tuple(crop.sphere for crop in kept)
     return Calibration(
@@ -235,6 +251,7 @@ def calibrate(
         sphere_directions=found.directions,
         reflection_points=found.points,
         directions=lights.directions,
+        cues=found.cues,
         spread_deg=lights.spread_deg,
         positions=lights.positions,
         position_residuals=lights.residuals,

@@ -222,3 +222,46 @@ def upward_mask(geometry: SphereGeometry, shape_crop, origin, camera: Camera, sh
     normal = (point - center) / radius
     light = 2.0 * np.sum(normal * -ray, axis=-1)[..., None] * normal + ray
     return hit & (light[..., 2] > np.sin(np.radians(min_elevation_deg)))
+
+
+def visible_surface(geometry: SphereGeometry, rows, cols, camera: Camera, shape):
+    """The sphere's surface seen at pixels: unit normals and unit view vectors (toward the camera).
+
+    Parameters
+    ----------
+    geometry : SphereGeometry
+    rows, cols : array_like
+        Image pixel coordinates (any shape, broadcast together).
+    camera : Camera
+    shape : (H, W)
+        The image size.
+
+    Returns
+    -------
+    normals, views : ndarray of shape (..., 3)
+        NaN where the pixel's ray misses the sphere.
+
+    Examples
+    --------
+    >>> g = sphere_geometry(Sphere((50.0, 50.0), 20.0), Camera(), (101, 101))
+    >>> normals, views = visible_surface(g, [50.0, 30.0], [50.0, 50.0], Camera(), (101, 101))
+    >>> normals.round(6).tolist(), views[0].tolist()
+    ([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]], [0.0, 0.0, 1.0])
+    """
+    rows, cols = np.broadcast_arrays(np.asarray(rows, np.float64), np.asarray(cols, np.float64))
+    plane = to_plane(np.stack([rows, cols], axis=-1), shape)
+    center, radius = geometry.center, geometry.radius
+    flat = np.concatenate([plane, np.zeros(plane.shape[:-1] + (1,))], axis=-1)
+    if camera.orthographic:
+        start = flat + [0.0, 0.0, center[2] + 2 * radius]
+        ray = np.broadcast_to([0.0, 0.0, -1.0], start.shape)
+    else:
+        start = np.broadcast_to(camera.origin(), flat.shape)
+        ray = flat - camera.origin()
+        ray = ray / np.linalg.norm(ray, axis=-1, keepdims=True)
+    oc = start - center
+    b = np.sum(ray * oc, axis=-1)
+    disc = b * b - (np.sum(oc * oc, axis=-1) - radius * radius)
+    root = np.where(disc >= 0, np.sqrt(np.clip(disc, 0, None)), np.nan)
+    point = start + (-b - root)[..., None] * ray
+    return (point - center) / radius, -np.asarray(ray) + 0 * point

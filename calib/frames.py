@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib import _cv
+from calib.cues import linearise
 from calib.direction import SphereGeometry
 from calib.errors import CalibrationError, SphereNotFoundError
 from calib.geometry import CurveFit
@@ -219,7 +220,7 @@ class FrameReader:
 # --------------------------------------------------------------------------- 2. the spheres
 
 
-def detect_spheres(reader: FrameReader, detect_size: int = 1024) -> list[Sphere]:
+def detect_spheres(reader: FrameReader, detect_size: int = 1024, tone: str = "linear") -> list[Sphere]:
     """Find the spheres on copies of every frame reduced to about ``detect_size`` (the first read).
 
     Parameters
@@ -228,6 +229,9 @@ def detect_spheres(reader: FrameReader, detect_size: int = 1024) -> list[Sphere]
         Reads every frame once, and reports each.
     detect_size : int
         The largest side of the reduced copies is at most about this (whole-pixel reduction).
+    tone : {"linear", "srgb"}
+        The frames' tone curve, undone on the copies (:func:`calib.cues.linearise`): the sRGB
+        curve lifts a bright glossy sphere's shading toward its highlight.
 
     Returns
     -------
@@ -265,7 +269,7 @@ def detect_spheres(reader: FrameReader, detect_size: int = 1024) -> list[Sphere]
             raw = _cv.resize_area(raw, (h // factor, w // factor))
         # float32, not float16: the dark surround of a sphere needs the precision (a float16
         # stack lost one of two spheres on a 640x480 capture)
-        small.append(as_grey(raw))
+        small.append(linearise(as_grey(raw), tone))
         reader.report()
     found = find_spheres(np.asarray(small, np.float32))
     offset = (factor - 1) / 2.0
@@ -280,7 +284,8 @@ def detect_spheres(reader: FrameReader, detect_size: int = 1024) -> list[Sphere]
     return spheres
 
 
-def sphere_guesses(reader: FrameReader, given: list[Sphere] | None = None, detect_size: int = 1024) -> list[Sphere]:
+def sphere_guesses(reader: FrameReader, given: list[Sphere] | None = None, detect_size: int = 1024,
+                   tone: str = "linear") -> list[Sphere]:
     """Return the spheres given, or else those :func:`detect_spheres` finds (reading every frame).
 
     Examples
@@ -289,7 +294,7 @@ def sphere_guesses(reader: FrameReader, given: list[Sphere] | None = None, detec
     >>> [s.center for s in sphere_guesses(reader, [user_sphere((30, 40, 10))])], reader.done
     ([(30.0, 40.0)], 0)
     """
-    return given if given is not None else detect_spheres(reader, detect_size)
+    return given if given is not None else detect_spheres(reader, detect_size, tone)
 
 
 # --------------------------------------------------------------------------- 3. the crops

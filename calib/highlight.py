@@ -54,6 +54,11 @@ class Highlight:
         Estimated standard error of the position from image noise, pixels.
     radius_fraction : float
         Distance from the sphere's centre, in sphere radii.
+    centroid : tuple of float or None
+        The spot's centroid when ``position`` is a fitted lobe's mirror point instead
+        (:func:`calib.lobe.fit_lobe`); None when ``position`` is the centroid.
+    roughness : float or None
+        The fitted lobe's GGX ``alpha``, when one was fitted.
     """
 
     position: tuple[float, float]
@@ -63,6 +68,8 @@ class Highlight:
     saturated: bool
     sigma: float
     radius_fraction: float
+    centroid: tuple[float, float] | None = None
+    roughness: float | None = None
 
     def __bool__(self) -> bool:
         return True
@@ -132,7 +139,20 @@ def find_highlight(
         return FailedHighlight("the sphere lies outside the image searched")
     inside = np.where(whole, residual, 0.0)
     peak = float(inside.max())
-    noise = 1.4826 * float(np.median(np.abs(residual[whole] - np.median(residual[whole])))) + 1e-6
+    # the noise level: the spread of neighbouring pixels' differences (the pixel noise alone),
+    # or of the residual over the sphere when smaller. The residual's spread alone (as before)
+    # counts a glossy or matte sphere's shading as noise: a spot under a low light (20 to 35
+    # deg) then fails to clear it, and 8 to 12 of the glossy table's 20 frames were rejected.
+    # Its higher floor would keep a wide lobe's centroid nearer its top (0.29 deg from the
+    # mirror point at alpha 0.1, against 0.45), but there the lobe fit replaces the centroid
+    # (the same 0.010 deg either way), while a nearly mirror-like glossy sphere (alpha 0.02),
+    # whose centroid stands, loses by it (0.079 deg against 0.045)
+    shaded = 1.4826 * float(np.median(np.abs(residual[whole] - np.median(residual[whole])))) + 1e-6
+    noise = shaded
+    both = whole[:, 1:] & whole[:, :-1]
+    steps = (image[:, 1:] - image[:, :-1])[both]
+    if len(steps) > 10:
+        noise = min(shaded, 1.4826 * float(np.median(np.abs(steps - np.median(steps)))) / np.sqrt(2.0) + 1e-6)
     if peak < max(min_contrast, 6 * noise):
         brightest = float(image[whole].max())
         return FailedHighlight(

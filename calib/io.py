@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.errors import CalibrationError, ImageReadError
+from calib.errors import CalibrationError, CalibrationFileError, ImageReadError
 from formats.images import check_pixels, read_header
+from formats.jsonfile import read_json
 from formats.images import read_image as read_image_file
 
 #: File extensions read as images (lower case).
@@ -181,3 +182,52 @@ def led_indices(names: Sequence[str]) -> list[int]:
     if None in found or len(set(found)) != len(found):
         return list(range(len(names)))
     return found
+
+
+def _rc_to_xy(entry, old: str, new: str, path) -> None:
+    if not isinstance(entry, dict) or old not in entry:
+        return
+    value = entry.pop(old)
+    if value is not None and not (isinstance(value, list) and len(value) == 2):
+        raise CalibrationFileError(f"{path}: {old} must be a [row, col] pair, not {value!r}")
+    entry[new] = None if value is None else [value[1], value[0]]
+
+
+def read_calib_document(path) -> dict:
+    """Read a ``calib.json`` (:mod:`calib.report`), any version, as the current version.
+
+    Version 1 gave image points as ``(row, col)`` (``center_rc``, ``highlight_rc``); they are
+    turned into the ``[x, y]`` of version 2 (``center_xy``, ``highlight_xy``).
+
+    Raises
+    ------
+    CalibrationFileError
+        One line naming the file: not JSON, not a calib.json, or a version this release does not know.
+
+    Examples
+    --------
+    >>> import json, tempfile, pathlib
+    >>> old = {"format": "rtiflow-calib", "format_version": 1, "spheres": [{"center_rc": [40.0, 120.0]}],
+    ...        "lights": [{"spheres": [{"highlight_rc": [35.5, 118.0]}, {"failed": "no highlight"}]}]}
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "calib.json"
+    >>> _ = path.write_text(json.dumps(old))
+    >>> document = read_calib_document(path)
+    >>> document["format_version"], document["spheres"][0]["center_xy"], document["lights"][0]["spheres"][0]
+    (2, [120.0, 40.0], {'highlight_xy': [118.0, 35.5]})
+    """
+    document = read_json(path, error=CalibrationFileError, what="calibration document")
+    if document.get("format") != "rtiflow-calib":
+        raise CalibrationFileError(f"{path}: not an rtiflow calib.json (format is {document.get('format')!r})")
+    version = document.get("format_version")
+    if version not in (1, 2):
+        raise CalibrationFileError(f"{path}: calib.json format_version {version!r} is not one this rtiflow reads (1, 2)")
+    if version == 1:
+        for sphere in document.get("spheres", []):
+            _rc_to_xy(sphere, "center_rc", "center_xy", path)
+            if isinstance(sphere.get("ellipse"), dict):
+                _rc_to_xy(sphere["ellipse"], "center_rc", "center_xy", path)
+        for light in document.get("lights", []):
+            for item in light.get("spheres", []):
+                _rc_to_xy(item, "highlight_rc", "highlight_xy", path)
+        document["format_version"] = 2
+    return document

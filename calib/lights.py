@@ -14,12 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.combine import light_directions
-from calib.direction import Camera, highlight_direction, upward_mask
+from calib.cues import Cues, combine_cues, linearise, noise_level, position_sigma_deg
+from calib.direction import Camera, highlight_direction, upward_mask, visible_surface
 from calib.errors import TooFewLightsError
 from calib.frames import SphereCrop
 from calib.highlight import FailedHighlight, Highlight, find_highlight
+from calib.lobe import fit_lobe, lobe_model
 from calib.result import thumbnail
-from calib.silhouette import Sphere
+from calib.shading import fit_shading
+from calib.silhouette import Sphere, on_sphere
 
 
 # --------------------------------------------------------------------------- 4. highlights
@@ -36,11 +39,13 @@ class FrameHighlights:
     thumbnails : tuple of tuple of Thumbnail
         ``thumbnails[i][s]``.
     directions : ndarray of shape (S, N, 3)
-        Each sphere's light direction; NaN where it gave none.
+        Each sphere's light direction, its cues combined; NaN where it gave none.
     points : ndarray of shape (S, N, 3)
         The reflection points, object-plane pixel units.
     weights : ndarray of shape (S, N)
-        Inverse variances of the directions (0 where none).
+        Inverse variances of the directions (0 where none), per square radian.
+    cues : Cues
+        Each cue on its own (:mod:`calib.cues`).
     """
 
     highlights: tuple
@@ -48,11 +53,42 @@ class FrameHighlights:
     directions: np.ndarray
     points: np.ndarray
     weights: np.ndarray
+    cues: Cues | None = None
+
+
+#: GGX alphas between which the lobe's mirror point takes over from the spot's centroid, for the
+#: sphere's roughness (the median of its frames' fitted ``alpha``: a sphere has one roughness, and
+#: a frame's own fit scatters, more so on 8-bit frames: from 0.003 to 0.055 on frames of a sphere
+#: of ``alpha`` 0.02). A lobe narrower than the first is a mirror's (the image of the light: its
+#: centroid is the mirror point, and a glossy centroid's bias is under 0.1 deg there); one wider
+#: than the second is a resolved glossy lobe; in between the two positions are blended.
+MIRROR_ROUGHNESS = (0.03, 0.05)
+#: RMS residuals of the lobe fit, in noise levels (the sphere's median over its frames), between
+#: which the lobe's mirror point gives way to the centroid. A mirror's highlight is the image of
+#: the light, a blurred flat-topped disc that a GGX lobe fits only roughly (hundreds of noise
+#: levels on a real chrome ball, with an ``alpha`` of 0.04 to 0.05 from the light's size and the
+#: blur), while a glossy lobe fits to about the noise.
+LOBE_RMS = (10.0, 30.0)
+#: A frame whose best lobe, tried at the spot's centroid over a few roughnesses, leaves more than
+#: this many noise levels is not fitted at all (:func:`calib.lobe.fit_lobe` ``give_up``): the spot
+#: is a mirror's flat-topped disc. Measured: 205 to 400 on the real chrome ball and on rendered
+#: chrome and black spheres, at most 46 on the glossy table's frames (8-bit sRGB frames whose
+#: noise reads too low), under 6 on the rest.
+LOBE_GIVE_UP = 100.0
+#: How much of the lobe's correction of the centroid counts as its model error (how far the
+#: GGX model is trusted): the glossy table's lobe errors stay under 3 % of the correction where
+#: it is large (0.12 deg for 3.7 deg at alpha 0.2).
+MODEL_SHARE = 0.05
 
 
 def find_highlights(spheres: Sequence[SphereCrop], camera: Camera, image_shape, *,
-                    max_radius: float = 0.92) -> FrameHighlights:
+                    max_radius: float = 0.92, tone: str = "linear") -> FrameHighlights:
     """Find each frame's highlight on each sphere, and the light direction it shows.
+
+    For each sphere and frame: the spot (:func:`calib.highlight.find_highlight`); on a glossy
+    sphere a specular lobe fitted around it, whose mirror point replaces the centroid
+    (:func:`calib.lobe.fit_lobe`); the shading of the disc (:func:`calib.shading.fit_shading`);
+    and both cues combined by their uncertainties (:func:`calib.cues.combine_cues`).
 
     Parameters
     ----------
@@ -62,6 +98,8 @@ def find_highlights(spheres: Sequence[SphereCrop], camera: Camera, image_shape, 
     image_shape : (H, W)
     max_radius : float
         Highlights farther out than this fraction of the radius are rejected (rim).
+    tone : {"linear", "srgb"}
+        The frames' tone curve, undone before the lobe and shading fits (:func:`calib.cues.linearise`).
 
     Returns
     -------
@@ -79,37 +117,145 @@ def find_highlights(spheres: Sequence[SphereCrop], camera: Camera, image_shape, 
     >>> stack = np.array([frame(30, 30), frame(24, 36), frame(36, 30)], np.float32)
     >>> crop = SphereCrop(sphere, (0, 0, 61, 61), stack, sphere_geometry(sphere, Camera(), (61, 61)))
     >>> found = find_highlights([crop], Camera(), (61, 61))
-    >>> np.round(found.highlights[1][0].position, 2).tolist()          # frame 1, sphere 0
+    >>> spot = found.highlights[1][0]                                   # frame 1, sphere 0
+    >>> np.round(spot.centroid or spot.position, 2).tolist()
     [24.0, 36.0]
-    >>> np.degrees(np.arccos(found.directions[0, :, 2])).round(1).tolist()   # from the camera axis
-    [0.0, 50.2, 34.9]
+    >>> bool(np.hypot(spot.position[0] - 24.0, spot.position[1] - 36.0) < 0.1)   # a lobe moves it a little
+    True
+    >>> np.degrees(np.arccos(found.directions[0, :, 2])).round(0).tolist()   # from the camera axis
+    [0.0, 50.0, 35.0]
     """
     count = len(spheres[0].stack) if spheres else 0
     directions = np.full((len(spheres), count, 3), np.nan)
     points = np.full((len(spheres), count, 3), np.nan)
     weights = np.zeros((len(spheres), count))
+    cues = Cues.empty(len(spheres), count)
     highlights = [[None] * len(spheres) for _ in range(count)]
     thumbs = [[None] * len(spheres) for _ in range(count)]
     for s, crop in enumerate(spheres):
         sphere, geometry, stack, (r0, c0) = crop.sphere, crop.geometry, crop.stack, crop.origin
         local, median = crop.local, np.median(stack, axis=0)
         upward = upward_mask(geometry, stack.shape[1:], (r0, c0), camera, image_shape)
+        rows, cols = np.mgrid[0 : stack.shape[1], 0 : stack.shape[2]]
+        disc = on_sphere(local, np.stack([rows.ravel(), cols.ravel()], axis=1), fraction=0.9).reshape(rows.shape)
+        surface = visible_surface(geometry, rows + r0, cols + c0, camera, image_shape)
         fit = 0.0 if not np.isfinite(sphere.rms) else sphere.rms**2 / max(1, len(sphere.edge_points))
+        # pass 1: each frame's spot, and the lobe fitted around it
+        spots = [None] * count
         for i in range(count):
             found = find_highlight(stack[i], local, median=median, max_radius=max_radius, upward=upward)
             thumbs[i][s] = thumbnail(stack[i], (r0, c0))
             if found:
-                position = (found.position[0] + r0, found.position[1] + c0)
-                light, point = highlight_direction(geometry, position, camera, image_shape)
+                centroid = (found.position[0] + r0, found.position[1] + c0)
+                light = highlight_direction(geometry, centroid, camera, image_shape)[0]
                 if light is None:
                     found = FailedHighlight("the highlight's camera ray misses the sphere")
                 else:
-                    found = Highlight(position, found.peak, found.contrast, found.area, found.saturated,
-                                      found.sigma, found.radius_fraction)
-                    directions[s, i], points[s, i] = light, point
-                    weights[s, i] = geometry.radius**2 / (found.sigma**2 + fit + 0.05**2)
+                    cues.centroid[s, i] = light
+                    linear = linearise(stack[i], tone)
+                    noise = max(noise_level(linear, disc), 1e-4)
+                    top = float(linear[disc].max())
+                    clipped = top * 0.995 if np.count_nonzero(linear[disc] >= top * 0.995) >= 4 else None
+                    lobe = fit_lobe(linear, geometry, camera, image_shape, (r0, c0), centroid, noise=noise,
+                                    saturation=clipped, give_up=LOBE_GIVE_UP)
+                    spots[i] = (found, centroid, light, linear, noise, lobe)
             highlights[i][s] = found
-    return FrameHighlights(tuple(tuple(h) for h in highlights), tuple(tuple(t) for t in thumbs), directions, points, weights)
+        share = _lobe_share([spot[5] and (spot[5].roughness, spot[5].rms / spot[4]) for spot in spots if spot])
+        # a mirror (most spots admit no lobe: flat-topped discs) has no shading to fit
+        mirror = sum(spot[5] is None for spot in spots if spot) > 0.5 * sum(1 for spot in spots if spot)
+        # pass 2: the highlight cue (the centroid, or the lobe's mirror point) and the shading cue
+        for i, spot in enumerate(spots):
+            if spot is None:
+                continue
+            found, lobe = _highlight_cue(spot, share, geometry, camera, image_shape, fit, cues, s, i)
+            highlights[i][s] = found
+            linear, noise = spot[3], spot[4]
+            shading = None if mirror else _shading_cue(linear, noise, geometry, camera, image_shape, (r0, c0), disc,
+                                                       surface, found, lobe)
+            if shading is not None:
+                cues.shading[s, i], cues.shading_sigma_deg[s, i] = shading.direction, shading.sigma_deg
+            points[s, i] = highlight_direction(geometry, found.position, camera, image_shape)[1]
+        # pass 3: the shading's measured bias counted in its error, and the cues combined
+        cues.shading_sigma_deg[s] = _with_shading_bias(cues, s)
+        for i, spot in enumerate(spots):
+            if spot is None:
+                continue
+            light, sigma = combine_cues(cues.highlight[s, i], cues.highlight_sigma_deg[s, i],
+                                        cues.shading[s, i], cues.shading_sigma_deg[s, i])
+            directions[s, i], cues.sigma_deg[s, i] = light, sigma
+            weights[s, i] = 1.0 / np.radians(sigma) ** 2
+    return FrameHighlights(tuple(tuple(h) for h in highlights), tuple(tuple(t) for t in thumbs), directions, points,
+                           weights, cues)
+
+
+def _lobe_share(fits) -> float:
+    """How far the lobes' mirror points replace the centroids on one sphere (0..1), from the
+    median roughness and misfit of its frames' lobes (``fits``: ``(alpha, rms / noise)`` per
+    frame with a spot, None where no lobe was fitted)."""
+    fitted = [f for f in fits if f is not None and f[1] <= LOBE_GIVE_UP]
+    if not fitted or len(fitted) < 0.5 * len(fits):
+        return 0.0
+    roughness, misfit = np.median(np.array(fitted), axis=0)
+    low, high = MIRROR_ROUGHNESS
+    share = float(np.clip((roughness - low) / (high - low), 0.0, 1.0))
+    return share * float(np.clip((LOBE_RMS[1] - misfit) / (LOBE_RMS[1] - LOBE_RMS[0]), 0.0, 1.0))
+
+
+def _highlight_cue(spot, share, geometry, camera, image_shape, fit, cues, s, i):
+    """The highlight cue of one frame on one sphere: the centroid, or (``share`` of the way) the
+    fitted lobe's mirror point; returns the Highlight and the lobe used (None: the centroid)."""
+    found, centroid, light, _, noise, lobe = spot
+    position, sigma_px, roughness, model = centroid, found.sigma, None, 0.0
+    if lobe is not None and share > 0 and lobe.rms / noise <= LOBE_GIVE_UP:
+        blended = tuple(c + share * (p - c) for c, p in zip(centroid, lobe.position))
+        moved = highlight_direction(geometry, blended, camera, image_shape)[0]
+        if moved is not None:
+            position, roughness, light = blended, lobe.roughness, moved
+            sigma_px = float(np.hypot(share * lobe.sigma_px, (1 - share) * found.sigma))
+            model = MODEL_SHARE * float(np.hypot(blended[0] - centroid[0], blended[1] - centroid[1]))
+    fraction = found.radius_fraction
+    sigma_deg = position_sigma_deg(np.sqrt(sigma_px**2 + fit + 0.05**2 + model**2), geometry.radius, fraction)
+    cues.highlight[s, i], cues.highlight_sigma_deg[s, i] = light, sigma_deg
+    cues.roughness[s, i] = np.nan if roughness is None else roughness
+    result = Highlight(position, found.peak, found.contrast, found.area, found.saturated, found.sigma, fraction,
+                       centroid=centroid if roughness is not None else None, roughness=roughness)
+    return result, (lobe if roughness is not None else None)
+
+
+def _shading_cue(linear, noise, geometry, camera, image_shape, origin, disc, surface, found, lobe):
+    """The shading cue of one frame on one sphere: the fitted lobe (its long tails) taken off,
+    the highlight's surroundings left out."""
+    rows, cols = np.mgrid[0 : linear.shape[0], 0 : linear.shape[1]]
+    if lobe is not None:
+        light = highlight_direction(geometry, lobe.position, camera, image_shape)[0]
+        if light is not None:
+            tails = lobe_model(geometry, rows + origin[0], cols + origin[1], camera, image_shape, light,
+                               lobe.roughness, lobe.strength, 0.0, (0.0, 0.0, 0.0))
+            linear = linear - tails.astype(np.float32)
+    reach = max(6.0, 2.5 * np.sqrt(found.area / np.pi), geometry.radius / 4)
+    spot = (rows + origin[0] - found.position[0]) ** 2 + (cols + origin[1] - found.position[1]) ** 2 <= reach * reach
+    top = float(linear[disc].max())
+    return fit_shading(linear, geometry, camera, image_shape, origin, exclude=spot, noise=noise, saturation=0.98 * top,
+                       surface=surface)
+
+
+def _with_shading_bias(cues: Cues, s: int) -> np.ndarray:
+    """The shading cue's errors on sphere ``s`` with its measured bias added in quadrature.
+
+    The jackknife over the disc (:func:`calib.shading.fit_shading`) cannot see an error common
+    to the whole disc (a coat that is not quite Lambertian, light mirrored off the surroundings,
+    a lobe's tails); the disagreement between the two cues over all the sphere's frames does:
+    its median square, less the highlight's own variance, is that bias (0 when the cues agree
+    as well as the highlight's error allows, and with fewer than three frames to measure it).
+    """
+    sigma = cues.shading_sigma_deg[s].copy()
+    both = np.isfinite(sigma) & np.isfinite(cues.highlight_sigma_deg[s])
+    if both.sum() < 3:
+        return sigma
+    cos = np.clip(np.sum(cues.shading[s, both] * cues.highlight[s, both], axis=-1), -1.0, 1.0)
+    apart = np.degrees(np.arccos(cos))
+    bias2 = max(0.0, float(np.median(apart**2 - cues.highlight_sigma_deg[s, both] ** 2)))
+    return np.sqrt(sigma**2 + bias2)
 
 
 # --------------------------------------------------------------------------- 5. directions

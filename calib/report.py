@@ -1,11 +1,17 @@
 """What a calibration leaves for people and programs: the calib.json document and a contact sheet.
 
-``calib.json`` (``format: "rtiflow-calib"``, ``format_version: 1``) holds the camera model, the
+``calib.json`` (``format: "rtiflow-calib"``, ``format_version: 2``) holds the camera model, the
 spheres (centre, radius, ellipse, edge-fit RMS, how they were found), per frame the light
 direction, where it came from, the spread between spheres, the 3D position and its residual,
-and per sphere the highlight (position, peak, saturated) or why there is none; and the list of
-rejected frames with the reason. Lengths in pixels are image pixels; positions are in
-object-plane pixels, and in mm when the pixel size is known.
+and per sphere the highlight (position, peak, saturated; the spot's centroid and the lobe's
+roughness when a glossy lobe was fitted) or why there is none, and both cues of the light
+(``cues``: the highlight's and the shading's direction with their standard errors, and the
+combined one's); and the list of rejected frames with the reason. Image points are
+``[x, y]`` pixels, x to the right and y down from the top-left corner (``center_xy``,
+``highlight_xy``), as ``rtiflow calibrate --sphere X,Y,R`` takes them; version 1 files gave
+``(row, col)`` (``center_rc``): :func:`calib.io.read_calib_document` reads both. Lengths in
+pixels are image pixels; positions are in object-plane pixels, and in mm when the pixel size is
+known.
 
 The contact sheet shows every frame's sphere crops side by side, brightened, with the fitted
 silhouette in green and the highlight marked by a red cross, or a red X and the reason when a
@@ -38,6 +44,9 @@ from calib import _cv
 from calib.calibrate import calibrate  # noqa: F401 (doctest)
 from calib.result import THUMBNAIL, Calibration
 
+#: The version of calib.json written (1: points as (row, col); 2: as [x, y], and the cues).
+FORMAT_VERSION = 2
+
 GREEN = (60, 220, 60)
 RED = (255, 50, 50)
 WHITE = (235, 235, 235)
@@ -61,6 +70,56 @@ def _vec(values, digits: int = 6):
     return [round(float(v), digits) for v in values]
 
 
+def _xy(point_rc, digits: int = 3):
+    """An image point ``(row, col)`` as ``[x, y]``."""
+    values = _vec(point_rc, digits)
+    return None if values is None else [values[1], values[0]]
+
+
+def _cue(direction, sigma):
+    values = _vec(direction)
+    if values is None or sigma is None or not np.isfinite(sigma):
+        return None
+    return {"direction": values, "sigma_deg": _num(sigma, 4)}
+
+
+def spread_verdict(summary: dict, sources) -> str | None:
+    """Say whether the spheres' agreement is good, and what to do when it is not.
+
+    Parameters
+    ----------
+    summary : dict
+        The ``summary`` of a calib.json document.
+    sources : sequence of str
+        The frames' ``direction_source``.
+
+    Examples
+    --------
+    >>> spread_verdict({"mean_spread_deg": 0.2, "spheres": 2}, ["mean"])
+    'spheres agree to 0.200 deg mean: good'
+    >>> spread_verdict({"mean_spread_deg": 7.585, "spheres": 2, "mean_position_residual_px": 0.4}, ["position"]).split(": ")[1]
+    'near lights seen from two places, as expected; their rays meet within 0.40 px (mean)'
+    """
+    spread = summary.get("mean_spread_deg")
+    if spread is None:
+        return None
+    residual = summary.get("mean_position_residual_px")
+    if "position" in set(sources) and residual is not None:
+        good = residual < 2.0
+        return (f"spheres see the lights {spread:.3f} deg apart (mean): near lights seen from two places, as expected; "
+                f"their rays meet within {residual:.2f} px (mean): "
+                + ("good" if good else "poor - check the sphere outlines on the contact sheet, give them with "
+                   "--sphere X,Y,R if they are off, and give the lens (--focal-mm, --sensor-width-mm)"))
+    if spread < 0.5:
+        return f"spheres agree to {spread:.3f} deg mean: good"
+    if spread < 2.0:
+        return (f"spheres agree to {spread:.3f} deg mean: fair - check the sphere outlines on the contact sheet; "
+                "if the lights are near (a dome), give --image-width-mm so their positions are triangulated")
+    return (f"spheres agree to {spread:.3f} deg mean: poor - a sphere outline or highlight is off (see the contact "
+            "sheet; give the spheres with --sphere X,Y,R), or the lights are near: give --image-width-mm and the lens "
+            "(--focal-mm, --sensor-width-mm) so positions are triangulated")
+
+
 def _angles(direction) -> tuple[float, float] | None:
     """Azimuth (degrees, counter-clockwise from image right) and elevation of a direction."""
     if direction is None or not np.all(np.isfinite(direction)):
@@ -74,7 +133,7 @@ def calibration_document(cal: Calibration, *, source: str | None = None, lp_name
     spheres = []
     for sphere, geometry in zip(cal.spheres, cal.geometries):
         entry = {
-            "center_rc": _vec(sphere.center, 3),
+            "center_xy": _xy(sphere.center),
             "radius_px": _num(sphere.radius, 3),
             "edge_rms_px": _num(sphere.rms, 4),
             "edge_points": int(len(sphere.edge_points)),
@@ -84,7 +143,7 @@ def calibration_document(cal: Calibration, *, source: str | None = None, lp_name
         }
         if sphere.ellipse is not None:
             e = sphere.ellipse
-            entry["ellipse"] = {"center_rc": _vec(e.center, 3), "axes_px": _vec(e.axes, 3),
+            entry["ellipse"] = {"center_xy": _xy(e.center), "axes_px": _vec(e.axes, 3),
                                 "angle_deg": _num(np.degrees(e.angle), 3), "rms_px": _num(e.rms, 4)}
         spheres.append(entry)
     lights = []
@@ -93,13 +152,23 @@ def calibration_document(cal: Calibration, *, source: str | None = None, lp_name
         per_sphere = []
         for s, found in enumerate(cal.highlights[i]):
             if found:
-                per_sphere.append({
-                    "highlight_rc": _vec(found.position, 3), "peak": _num(found.peak, 4),
+                item = {
+                    "highlight_xy": _xy(found.position), "peak": _num(found.peak, 4),
                     "saturated": bool(found.saturated), "area_px": int(found.area),
                     "sigma_px": _num(found.sigma, 4), "radius_fraction": _num(found.radius_fraction, 4),
                     "direction": _vec(cal.sphere_directions[s, i]),
                     "reflection_point_px": _vec(cal.reflection_points[s, i], 3),
-                })
+                }
+                if found.centroid is not None:
+                    item["centroid_xy"], item["roughness"] = _xy(found.centroid), _num(found.roughness, 4)
+                if cal.cues is not None:
+                    c = cal.cues
+                    item["cues"] = {
+                        "highlight": _cue(c.highlight[s, i], c.highlight_sigma_deg[s, i]),
+                        "shading": _cue(c.shading[s, i], c.shading_sigma_deg[s, i]),
+                        "sigma_deg": _num(c.sigma_deg[s, i], 4),
+                    }
+                per_sphere.append(item)
             else:
                 per_sphere.append({"failed": found.reason})
         entry = {
@@ -136,7 +205,7 @@ def calibration_document(cal: Calibration, *, source: str | None = None, lp_name
         summary["mean_position_residual_px"] = _num(residuals.mean(), 4) if len(residuals) else None
     return {
         "format": "rtiflow-calib",
-        "format_version": 1,
+        "format_version": FORMAT_VERSION,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "source": source,
         "lp": lp_name,

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib import _cv
+from calib.cues import Cues
 from calib.direction import Camera, SphereGeometry
 from calib.silhouette import Sphere
 
@@ -75,6 +76,9 @@ class Calibration:
         Relative LED intensities from a white patch (see :func:`patch_gains`), when one was given.
     warnings : tuple of str
         Things a person should know (e.g. elliptical silhouettes under the orthographic model).
+    cues : Cues or None
+        Each sphere's highlight and shading cues and their uncertainties (:mod:`calib.cues`);
+        ``sphere_directions`` is their combination.
     """
 
     names: tuple[str, ...]
@@ -96,6 +100,7 @@ class Calibration:
     thumbnails: tuple
     gains: np.ndarray | None = None
     warnings: tuple[str, ...] = ()
+    cues: Cues | None = None
 
     @property
     def valid(self) -> np.ndarray:

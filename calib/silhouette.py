@@ -104,7 +104,8 @@ def radial_edges(image, center, radius, *, inner: float = 0.85, outer: float = 1
     return points, strength, ramp
 
 
-def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 1.15, smooth: float = 0.5):
+def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 1.15, smooth: float = 0.5,
+                  beyond_blur: bool = False):
     """Sub-pixel silhouette distances on radial profiles from ``center``.
 
     Parameters
@@ -117,6 +118,8 @@ def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 
         The profiles run from ``inner * radius`` to ``outer * radius``.
     smooth : float
         Gaussian smoothing along the profile, pixels.
+    beyond_blur : bool
+        Read ``ramp`` beyond the edge's own blur (see below) instead of 1.5 to 3 px inside.
 
     Returns
     -------
@@ -128,8 +131,9 @@ def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 
     strength : ndarray of shape (K,)
         The edge's gradient along the profile, in that polarity.
     ramp : ndarray of shape (K,)
-        How much the profile still changes 1.5 to 3 pixels inside the edge, relative to the step
-        (large where the sphere's rim brightens or darkens toward the limb).
+        How much the profile still changes 1.5 to 3 pixels inside the edge (with
+        ``beyond_blur``, from 2.5 to 5 of the edge's widths when that is deeper), relative to the
+        step (large where the sphere's rim brightens or darkens toward the limb).
     """
     image = np.asarray(image, np.float32)
     base = radius if np.isscalar(radius) else float(np.mean([radius(t) for t in np.linspace(0, 6.28, 16)]))
@@ -139,12 +143,19 @@ def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 
     step = 0.25
     inner, outer = min(inner, 1 - 4.0 / base), max(outer, 1 + 4.0 / base)  # room for the levels
     samples = np.arange(max(inner, 0.05), outer, step / base)
-    dist = local[:, None] * samples[None, :]
-    rows = center[0] + dist * np.sin(theta)[:, None]
-    cols = center[1] + dist * np.cos(theta)[:, None]
-    profiles = ndimage.map_coordinates(image, [rows, cols], order=1, mode="nearest")
-    if smooth > 0:
-        profiles = ndimage.gaussian_filter1d(profiles, smooth / step, axis=1, mode="nearest")
+    # the edge is searched on ``samples``; its side is read up to 8 px deeper (a blurred edge)
+    extra = int(min(8.0 / step, np.floor((samples[0] - 0.05) * base / step))) if beyond_blur else 0
+    deep = samples[0] - step / base * np.arange(extra, 0, -1)
+
+    def sampled(at):
+        dist = local[:, None] * at[None, :]
+        rows = center[0] + dist * np.sin(theta)[:, None]
+        cols = center[1] + dist * np.cos(theta)[:, None]
+        values = ndimage.map_coordinates(image, [rows, cols], order=1, mode="nearest")
+        return ndimage.gaussian_filter1d(values, smooth / step, axis=1, mode="nearest") if smooth > 0 else values
+
+    profiles = sampled(samples)
+    longer = sampled(np.concatenate([deep, samples])) if extra > 0 else profiles
     deriv = np.gradient(profiles, axis=1)
     strongest = np.take_along_axis(deriv, np.abs(deriv).argmax(axis=1)[:, None], axis=1)[:, 0]
     polarity = 1.0 if np.sum(strongest) >= 0 else -1.0
@@ -178,9 +189,20 @@ def edge_profiles(image, center, radius, *, inner: float = 0.85, outer: float = 
     position = index + window[nearest] + np.clip(frac, 0.0, 1.0)
     position = np.where(crossing.any(axis=1), position, index)
     # how much the inner side still slopes (a rim whose brightness changes toward the limb
-    # makes the crossing ambiguous), relative to the step
-    deeper = profiles[k, np.clip(index - 2 * near, 0, None)]
-    ramp = np.abs(low - deeper) / np.maximum(np.abs(high - low), 1e-9)
+    # makes the crossing ambiguous), relative to the step; read beyond the edge's blur, which
+    # spreads a clean edge over a few pixels (a lens of 1 px still lacks 7 % of the step 1.5 px
+    # in, and would fail every edge): from 2.5 of its widths in (a Gaussian's sigma: the step
+    # over the peak slope and sqrt(2 pi)), or 1.5 px for a sharp edge, to twice as deep
+    sigma = np.abs(high - low) / np.maximum(strength * np.sqrt(2 * np.pi), 1e-9)
+    at = index + extra  # the edge in ``longer``
+    depth = np.maximum(near, np.minimum(np.round(2.5 * sigma / step), at // 2)).astype(int)
+    if extra == 0 or np.all(depth == near):
+        side, deeper = low, profiles[k, np.clip(index - 2 * near, 0, None)]
+    else:
+        side = longer[k[:, None], (at - depth)[:, None] + np.arange(0, near + 1)[None, :]] * polarity
+        side = np.where(depth == near, low, side.min(axis=1) * polarity)
+        deeper = np.where(depth == near, profiles[k, np.clip(index - 2 * near, 0, None)], longer[k, at - 2 * depth])
+    ramp = np.abs(side - deeper) / np.maximum(np.abs(high - low), 1e-9)
     r_edge = (samples[0] + position * (samples[1] - samples[0])) * local
     return theta, r_edge, strength, ramp
 
@@ -280,7 +302,10 @@ def refine_on_frames(frames, sphere: Sphere, *, band: float = 0.05) -> Sphere | 
 
     The per-pixel maximum of a stack mixes frames, which shifts an anti-aliased edge where the
     sphere's rim is lit in some frames and shadowed in others; each frame alone is consistent.
-    A frame's edge counts where it is clear (strong, and the sphere's side is flat near the limb).
+    A frame's edge counts where it is clear (strong, and the sphere's side is flat near the limb,
+    beyond the edge's blur: a lens blur of a pixel leaves a clean edge 7 % short of its level
+    1.5 px in, so that read there every lit edge would fail, and only the weak, ambiguous edges
+    of an unlit glossy rim, a few pixels inside the silhouette, would be left).
 
     Parameters
     ----------
@@ -305,7 +330,7 @@ def refine_on_frames(frames, sphere: Sphere, *, band: float = 0.05) -> Sphere | 
     for frame in frames:
         theta, r_edge, strength, ramp = edge_profiles(np.asarray(frame, np.float32), center,
                                                       along if e is not None else sphere.radius,
-                                                      inner=1 - band, outer=1 + band)
+                                                      inner=1 - band, outer=1 + band, beyond_blur=True)
         good = (strength > max(1e-6, 0.3 * np.percentile(strength, 80))) & (ramp <= _MAX_RAMP)
         distances.append(r_edge)
         clean.append(good)

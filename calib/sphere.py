@@ -54,7 +54,11 @@ def _spots(frame, median, size):
     peak = float(score.max())
     if peak < 0.02:
         return np.zeros((0, 2)), np.zeros(0)
-    labels, areas, centroids = _cv.connected_components((score > 0.5 * peak) & (frame > 3.0 * background + 0.01))
+    # far brighter: three times its background, or (on a bright glossy or white sphere, whose
+    # diffuse shading is the background: half the full scale under the highlight) a quarter of
+    # the full scale above it
+    bright = (frame > 3.0 * background + 0.01) | (score > 0.25)
+    labels, areas, centroids = _cv.connected_components((score > 0.5 * peak) & bright)
     if len(areas) == 0:
         return np.zeros((0, 2)), np.zeros(0)
     peaks = ndimage.maximum(score, labels, np.arange(1, len(areas) + 1))

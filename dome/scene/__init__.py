@@ -13,7 +13,8 @@ The package's modules:
   relief, the lights, the sphere materials (private helpers of the renderer).
 * :mod:`dome.scene.rendering` — :func:`render`.
 * :mod:`dome.scene.truth` — :class:`HighlightTruth`, :func:`highlight_truth`.
-* :mod:`dome.scene.sensor` — :func:`add_noise`, :func:`quantize`, :func:`jpeg_roundtrip`.
+* :mod:`dome.scene.sensor` — :func:`lens_blur`, :func:`expose` (saturation, tone curve),
+  :func:`add_noise`, :func:`quantize`, :func:`jpeg_roundtrip`.
 
 Geometry
 --------
@@ -49,7 +50,10 @@ shadows it: under its own overhang, so the rim is dark) and of the light disc (p
 ``chrome_highlight * intensity``, so it clips at 1 when larger). Black glossy: dark diffuse
 (albedo 0.03) plus a Fresnel reflection (capped at 0.25, a slightly rough coating) of the same
 environment and a slightly blurred light disc
-(peak ``black_highlight * intensity``). Sphere pixels are supersampled with anti-aliased edges.
+(peak ``black_highlight * intensity``). Glossy (``SphereSpec(..., "glossy", roughness=,
+albedo=)``): a diffuse part plus a Cook-Torrance lobe (GGX, Schlick Fresnel, Smith shadowing)
+whose image is *not* centred on the mirror point: :func:`highlight_truth` gives the mirror point,
+so the bias of a highlight estimate can be measured. Sphere pixels are supersampled with anti-aliased edges.
 
 Output is float32 ``(H, W, 3)`` linear radiance, about 0..1 (highlights may exceed 1).
 
@@ -87,7 +91,7 @@ from dome.scene.geometry import (
 )
 from dome.scene.model import MATERIALS, Scene, SphereSpec, default_scene  # noqa: F401 (MATERIALS)
 from dome.scene.rendering import render
-from dome.scene.sensor import add_noise, jpeg_roundtrip, quantize
+from dome.scene.sensor import TONE_CURVES, add_noise, expose, jpeg_roundtrip, lens_blur, quantize  # noqa: F401 (TONE_CURVES)
 from dome.scene.truth import HighlightTruth, highlight_truth
 
 __all__ = [
@@ -105,6 +109,8 @@ __all__ = [
     "pixel_to_plane",
     "project",
     "hemisphere_directions",
+    "lens_blur",
+    "expose",
     "add_noise",
     "quantize",
     "jpeg_roundtrip",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 __all__ = ["MATERIALS", "SphereSpec", "Scene", "default_scene"]
 
-MATERIALS = ("chrome", "black")
+MATERIALS = ("chrome", "black", "glossy")
 
 
 @dataclass(frozen=True)
@@ -27,19 +27,43 @@ class SphereSpec:
         orthographic camera, the centre of its circular silhouette).
     radius : float
         Radius in object-plane pixels (the silhouette radius with the orthographic camera).
-    material : {"chrome", "black"}
-        Mirror chrome or black glossy.
+    material : {"chrome", "black", "glossy"}
+        Mirror chrome, black glossy, or a glossy dielectric (a diffuse part plus a Cook-Torrance
+        specular lobe, see :mod:`dome.scene.spheres`) with the three fields below.
+    roughness : float
+        ``glossy`` only: the GGX roughness ``alpha`` (0.01 polished .. 0.3 satin).
+    albedo : float
+        ``glossy`` only: the diffuse albedo (0 for a black ball, 0.9 for white plastic).
+    gloss : float
+        ``glossy`` only: scale of the specular lobe (1: a dielectric of index 1.5, F0 = 0.04).
+
+    Examples
+    --------
+    >>> SphereSpec((40.0, 40.0), 20.0, "glossy", roughness=0.05, albedo=0.4).roughness
+    0.05
     """
 
     center: tuple[float, float]
     radius: float
     material: str = "chrome"
+    roughness: float = 0.05
+    albedo: float = 0.5
+    gloss: float = 1.0
 
     def __post_init__(self):
         if self.material not in MATERIALS:
             raise ValueError(f"material must be one of {MATERIALS}, not {self.material!r}")
         if not self.radius > 0:
             raise ValueError(f"radius must be positive, not {self.radius}")
+        if not 0.002 <= self.roughness <= 1.0:
+            raise ValueError(f"roughness must be in 0.002..1, not {self.roughness}")
+        if not 0.0 <= self.albedo <= 1.0 or not self.gloss >= 0.0:
+            raise ValueError(f"albedo must be in 0..1 and gloss >= 0, not {self.albedo}, {self.gloss}")
+
+    def __repr__(self) -> str:
+        extra = "" if self.material != "glossy" else (
+            f", roughness={self.roughness!r}, albedo={self.albedo!r}, gloss={self.gloss!r}")
+        return f"SphereSpec(center={self.center!r}, radius={self.radius!r}, material={self.material!r}{extra})"
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,9 @@
-"""Sensor helpers: read and shot noise, quantisation to 8 or 16 bits, a JPEG round trip.
+"""Sensor helpers: lens blur, exposure with saturation and a tone curve, read and shot noise,
+quantisation to 8 or 16 bits, a JPEG round trip.
+
+A camera's path, in order: :func:`lens_blur` (the optics, on linear radiance), :func:`expose`
+(exposure, clipping at full well, the tone curve), :func:`add_noise`, :func:`quantize` or
+:func:`jpeg_roundtrip`.
 
 Examples
 --------
@@ -11,8 +16,75 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
-__all__ = ["add_noise", "quantize", "jpeg_roundtrip"]
+__all__ = ["lens_blur", "expose", "TONE_CURVES", "add_noise", "quantize", "jpeg_roundtrip"]
+
+#: The tone curves :func:`expose` applies after clipping: a linear sensor (a developed RAW),
+#: the sRGB curve (a camera JPEG), a plain 1/2.2 power, and an S-shaped "film" curve.
+TONE_CURVES = ("linear", "srgb", "gamma", "film")
+
+
+def lens_blur(image, sigma_px: float) -> np.ndarray:
+    """Return ``image`` blurred by a Gaussian point-spread function of ``sigma_px`` pixels.
+
+    Apply it to linear radiance, before :func:`expose`: a lens blurs light, not pixel values.
+
+    Examples
+    --------
+    >>> spot = np.zeros((21, 21), np.float32)
+    >>> spot[10, 10] = 1.0
+    >>> blurred = lens_blur(spot, 1.5)
+    >>> round(float(blurred.sum()), 4), bool(blurred[10, 10] < 0.1)
+    (1.0, True)
+    """
+    if not (np.isfinite(sigma_px) and sigma_px >= 0):
+        raise ValueError(f"sigma_px must be a finite number >= 0, not {sigma_px}")
+    image = np.asarray(image, np.float32)
+    if sigma_px == 0:
+        return image.copy()
+    sigma = (sigma_px, sigma_px) + (0,) * (image.ndim - 2)
+    return ndimage.gaussian_filter(image, sigma, mode="nearest").astype(np.float32)
+
+
+def expose(image, *, exposure: float = 1.0, full_well: float = 1.0, curve: str = "linear") -> np.ndarray:
+    """Return what a sensor records: ``image * exposure`` clipped at ``full_well``, then toned.
+
+    Parameters
+    ----------
+    image : ndarray
+        Linear radiance.
+    exposure : float
+        Gain before clipping (2: one stop brighter, more highlights saturate).
+    full_well : float
+        The radiance (after the gain) that saturates the sensor; it maps to 1.
+    curve : {"linear", "srgb", "gamma", "film"}
+        The tone curve applied to the clipped, normalised signal (see :data:`TONE_CURVES`).
+
+    Returns
+    -------
+    ndarray, float32, 0..1
+
+    Examples
+    --------
+    >>> expose(np.array([0.1, 0.5, 2.0]), exposure=2.0).tolist()
+    [0.20000000298023224, 1.0, 1.0]
+    >>> [round(float(v), 3) for v in expose(np.array([0.0, 0.214, 1.0]), curve="srgb")]
+    [0.0, 0.5, 1.0]
+    """
+    if curve not in TONE_CURVES:
+        raise ValueError(f"curve must be one of {TONE_CURVES}, not {curve!r}")
+    if not (exposure > 0 and full_well > 0):
+        raise ValueError(f"exposure and full_well must be positive, not {exposure}, {full_well}")
+    x = np.clip(np.asarray(image, np.float64) * exposure / full_well, 0.0, 1.0)
+    if curve == "srgb":
+        x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    elif curve == "gamma":
+        x = np.power(x, 1 / 2.2)
+    elif curve == "film":  # a gamma with a soft shoulder: highlights roll off before they clip
+        x = np.power(x, 1 / 2.2)
+        x = x * (1.0 + 0.6) / (x + 0.6)
+    return x.astype(np.float32)
 
 
 def add_noise(image, sigma: float, *, seed: int = 0, shot: float = 0.0) -> np.ndarray:

@@ -1,4 +1,10 @@
-"""The spheres' materials: chrome and black glossy radiance, ray-traced and supersampled.
+"""The spheres' materials: chrome, black glossy and glossy dielectric radiance, ray-traced.
+
+The glossy dielectric is a diffuse part (``albedo * max(n.l, 0)``, the plane's convention) plus
+a Cook-Torrance lobe: GGX distribution ``D`` of roughness ``alpha``, Schlick's Fresnel ``F``
+(F0 = 0.04) and the Smith-GGX shadowing ``G``, radiance ``pi * D F G / (4 n.v)`` per unit
+irradiance (so its image is brighter toward the rim for the same half-vector angle). The light
+disc widens the lobe: ``alpha`` is combined with half the disc's angular radius.
 
 Examples
 --------
@@ -41,6 +47,8 @@ def _sphere_radiance(scene, sphere, points, normals, view, light, kind, intensit
     # what the mirror sees besides the light: the dark dome above the horizon, below it the
     # table, dark where the sphere itself shadows it (under its overhang) or beyond the dome
     env = intensity * _table_seen(scene, sphere, points, refl, light, kind)
+    if sphere.material == "glossy":
+        return _glossy(sphere, normals, view, ndotv, ldir, falloff, size, intensity, env)
     if sphere.material == "chrome":
         spot = scene.chrome_highlight * _disc(theta, size)
         return _CHROME_REFLECTANCE * env + intensity * spot
@@ -49,6 +57,26 @@ def _sphere_radiance(scene, sphere, points, normals, view, light, kind, intensit
     diffuse = _BLACK_ALBEDO * np.clip(np.sum(normals * ldir, axis=-1), 0.0, None) * falloff
     spot = scene.black_highlight * _disc(theta, gloss)
     return intensity * (diffuse + spot) + fresnel * env
+
+
+def _glossy(sphere, normals, view, ndotv, ldir, falloff, size, intensity, env):
+    """Radiance of the glossy dielectric: diffuse plus a GGX/Schlick/Smith lobe, and env."""
+    ndotl = np.clip(np.sum(normals * ldir, axis=-1), 0.0, 1.0)
+    half = ldir + view
+    half = half / np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-12)
+    ndoth = np.clip(np.sum(normals * half, axis=-1), 0.0, 1.0)
+    vdoth = np.clip(np.sum(view * half, axis=-1), 0.0, 1.0)
+    alpha2 = sphere.roughness**2 + (0.5 * np.tan(size)) ** 2
+    distribution = alpha2 / (np.pi * (ndoth * ndoth * (alpha2 - 1.0) + 1.0) ** 2)
+    fresnel = 0.04 + 0.96 * (1.0 - vdoth) ** 5
+
+    def smith(c):
+        return 2.0 * c / (c + np.sqrt(alpha2 + (1.0 - alpha2) * c * c) + 1e-12)
+
+    lobe = np.pi * distribution * fresnel * smith(ndotl) * smith(ndotv) / (4.0 * np.maximum(ndotv, 1e-3))
+    lobe = np.where(ndotl > 0, lobe, 0.0)
+    env_fresnel = 0.04 + 0.96 * (1.0 - ndotv) ** 5
+    return intensity * falloff * (sphere.albedo * ndotl + sphere.gloss * lobe) + sphere.gloss * env_fresnel * env
 
 
 def _table_seen(scene, sphere, points, refl, light, kind):

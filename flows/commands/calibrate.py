@@ -5,7 +5,9 @@ relative to the ``.lp``'s folder when the images are below it, else absolute), `
 and ``calib-contact.png`` beside it (in its ``calib/`` subfolder when the ``.lp`` goes into the
 image folder, or into ``--report-dir``: never among the images), and optionally a relight
 ``.dome`` and a new version of a dome profile. ``--sphere X,Y,R`` takes image pixels with x to
-the right and y down from the top-left corner, as image viewers show them.
+the right and y down from the top-left corner, as image viewers show them, and calib.json gives
+its points the same way (``center_xy``, ``highlight_xy``). With two spheres it says whether they
+agree, and what to do when they do not.
 
 Examples
 --------
@@ -22,17 +24,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
-from calib.calibrate import calibrate
-from calib.direction import Camera
-from calib.io import ImageStack, led_indices, list_images, read_image, read_lens
-from calib.outputs import CONTACT_SHEET, DOCUMENT, dome_file, lp_names, write_calibration
-from calib.profile import add_profile_version, profile_from_calibration, profile_versions
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, defaults
 from flows.errors import OptionError
-from flows.progress import progress_bar
-from formats.overlap import check_outside_inputs, same_path
+
+# The libraries (numpy, OpenCV, calib) are imported by the functions that run the command, so
+# that building the parser for ``rtiflow --help`` loads none of them.
 
 
 def parse_sphere(text: str) -> tuple[float, float, float]:
@@ -96,12 +92,19 @@ def register(subparsers) -> None:
     parser.add_argument("--exclude", metavar="GLOB", action="append", default=[], help="skip matching file names")
     parser.add_argument("--min-lights", type=int, default=3, help="fewer usable frames is an error")
     parser.add_argument("--no-refine", action="store_true", help="use --sphere circles as given, without fitting")
+    parser.add_argument("--tone", choices=defaults.TONES, default=defaults.TONE,
+                        help="the images' tone curve: linear (developed RAW) or srgb (camera JPEGs); "
+                             "undone for the glossy-lobe and shading fits")
     parser.add_argument("--profile-out", metavar="PROFILE.json", help="add the result as a new dome-profile version")
     parser.add_argument("--dome-out", metavar="FILE.dome", help="also write a relight .dome file")
     parser.set_defaults(func=run)
 
 
-def _camera(args, first: Path, width: int) -> tuple[Camera, str]:
+def _camera(args, first: Path, width: int):
+    """The camera model (:class:`calib.direction.Camera`) and where it came from."""
+    from calib.direction import Camera
+    from calib.io import read_lens
+
     if (args.focal_mm is None) != (args.sensor_width_mm is None):
         given = "--focal-mm" if args.focal_mm is not None else "--sensor-width-mm"
         raise OptionError(given, "give both --focal-mm and --sensor-width-mm for the perspective model, or neither")
@@ -120,6 +123,8 @@ def report_folder(args, lp_path: Path) -> Path:
     frame by the next command (``encode`` refuses a folder whose images the ``.lp`` does not
     all name; a second ``calibrate`` would calibrate it).
     """
+    from formats.overlap import same_path
+
     images = Path(args.input)
     if args.report_dir is not None:
         if same_path(args.report_dir, images):
@@ -131,6 +136,16 @@ def report_folder(args, lp_path: Path) -> Path:
 
 def run(args) -> int:
     """Run the calibration and write its files; return the exit code."""
+    import numpy as np
+
+    from calib.calibrate import calibrate
+    from calib.io import ImageStack, led_indices, list_images, read_image
+    from calib.outputs import CONTACT_SHEET, DOCUMENT, dome_file, lp_names, write_calibration
+    from calib.profile import add_profile_version, profile_from_calibration, profile_versions
+    from calib.report import spread_verdict
+    from flows.progress import progress_bar
+    from formats.overlap import check_outside_inputs
+
     lp_path = Path(args.output)
     if lp_path.suffix.lower() != ".lp":
         raise OptionError("-o", f"the output must be an .lp file, got {lp_path}")
@@ -153,7 +168,8 @@ def run(args) -> int:
         cal = calibrate(
             stack, names=stack.names, spheres=args.spheres, camera=camera, pixel_size_mm=pixel_size,
             refine=not args.no_refine, min_lights=args.min_lights, white_patch=args.white_patch,
-            dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm and pixel_size else None, progress=report,
+            dome_radius_mm=args.dome_diameter_mm / 2 if args.dome_diameter_mm and pixel_size else None,
+            tone=args.tone, progress=report,
         )
     dome = None
     if args.dome_out:
@@ -171,8 +187,10 @@ def run(args) -> int:
         added = add_profile_version(args.profile_out, profile)
         print(f"added version {added.version} to {args.profile_out}")
     summary = written.document["summary"]
-    spread = f", spheres agree to {summary['mean_spread_deg']:.3f} deg mean" if summary.get("mean_spread_deg") is not None else ""
-    print(f"calibrated {summary['valid']} of {summary['frames']} images from {summary['spheres']} sphere(s){spread}")
+    print(f"calibrated {summary['valid']} of {summary['frames']} images from {summary['spheres']} sphere(s)")
+    verdict = spread_verdict(summary, cal.direction_sources)
+    if verdict:
+        print(f"  {verdict}")
     for name, reason in cal.rejected.items():
         print(f"  rejected {name}: {reason}")
     for warning in cal.warnings:

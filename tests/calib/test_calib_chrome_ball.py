@@ -34,7 +34,7 @@ def test_real_chrome_ball_found_automatically_and_better_than_plain(tmp_path):
     [sphere] = document["spheres"]
     # the mask's circle: centre (147.77, 253.28), radius 119.03 px
     assert abs(sphere["radius_px"] - 119.03) < 1.0 and sphere["source"] == "auto"
-    assert np.hypot(sphere["center_rc"][0] - 147.77, sphere["center_rc"][1] - 253.28) < 1.5
+    assert np.hypot(sphere["center_xy"][1] - 147.77, sphere["center_xy"][0] - 253.28) < 1.5
     assert [r["name"] for r in document["rejected"]] == ["chrome.mask.tga"]
     lights = read_lp(lp)
     index = [int(Path(name).name.split(".")[1]) for name in lights.names]

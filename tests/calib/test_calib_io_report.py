@@ -78,7 +78,7 @@ def test_document_and_contact_sheet(synthetic):
     assert document["summary"]["valid"] == len(frames) - 1 and document["summary"]["spheres"] == 2
     assert document["rejected"][0]["name"] == "frame-002"
     light = document["lights"][0]
-    assert light["valid"] and len(light["spheres"]) == 2 and "highlight_rc" in light["spheres"][0]
+    assert light["valid"] and len(light["spheres"]) == 2 and "highlight_xy" in light["spheres"][0] and "cues" in light["spheres"][0]
     assert document["lights"][2]["spheres"][0]["failed"].startswith("no highlight")
     assert document["spheres"][0]["radius_px"] == pytest.approx(scene.spheres[0].radius, abs=0.2)
     sheet = contact_sheet(cal)

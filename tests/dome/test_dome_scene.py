@@ -203,3 +203,45 @@ def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="intensity"):
         render(scene, (0, 0, 1), intensity=-1.0)
     assert isinstance(Orthographic().origin_mm(scene), type(None))
+
+
+def _glossy(roughness, light, albedo=0.5, gloss=1.0):
+    scene = Scene(120, 120, (SphereSpec((60.0, 60.0), 50.0, "glossy", roughness=roughness, albedo=albedo, gloss=gloss),),
+                  light_size_deg=0.5)
+    return scene, render(scene, light)[..., 0]
+
+
+def test_glossy_sphere_is_diffuse_plus_a_lobe_that_lies_outside_the_mirror_point():
+    light = np.array([0.55, 0.0, 0.835])
+    light /= np.linalg.norm(light)
+    scene, matte = _glossy(0.1, light, gloss=0.0)
+    # diffuse alone: albedo * n.l at the disc centre
+    assert matte[60, 60] == pytest.approx(0.5 * light[2], abs=0.01)
+    truth = highlight_truth(scene, light)[0].position
+    peaks = []
+    rows, cols = np.mgrid[0:120, 0:120]
+    inner = (rows - 60) ** 2 + (cols - 60) ** 2 < 40**2
+    for roughness in (0.02, 0.1):
+        _, image = _glossy(roughness, light)
+        blob = inner & (sc.expose(image, exposure=1.2) >= 1.0)  # what a sensor clips
+        peaks.append((float(cols[blob].mean()) - truth[1], int(blob.sum())))
+    # a mirror-like lobe clips around the mirror point; a rough one with its diffuse part clips
+    # in a wider blob that lies farther out, toward the light (the bias calib.lobe corrects)
+    assert abs(peaks[0][0]) < 0.1 and peaks[1][0] > 0.1 and peaks[1][1] > 2 * peaks[0][1]
+    with pytest.raises(ValueError, match="roughness"):
+        SphereSpec((1.0, 1.0), 1.0, "glossy", roughness=0.0)
+
+
+def test_lens_blur_and_exposure_with_tone_curves():
+    spot = np.zeros((31, 31, 3), np.float32)
+    spot[15, 15] = 1.0
+    blurred = sc.lens_blur(spot, 2.0)
+    assert blurred.sum() == pytest.approx(3.0, rel=1e-4) and blurred[15, 15, 0] < 0.05
+    ramp = np.linspace(0.0, 2.0, 50)
+    for curve in sc.TONE_CURVES:
+        toned = sc.expose(ramp, curve=curve)
+        assert toned.max() == 1.0 and np.all(np.diff(toned) >= 0), curve
+        assert np.all(toned[ramp >= 1.0] == 1.0)  # saturated at full well
+    assert sc.expose(np.array([0.5]), curve="srgb")[0] > 0.7  # the sRGB curve lifts mid-tones
+    with pytest.raises(ValueError, match="curve"):
+        sc.expose(ramp, curve="log")

@@ -63,7 +63,7 @@ def test_user_sphere_override(shots, tmp_path):
     assert main(["calibrate", str(folder), "-o", str(tmp_path / "one.lp"), "--sphere", sphere]) == 0
     document = json.loads((tmp_path / "calib.json").read_text())
     assert len(document["spheres"]) == 1 and document["spheres"][0]["source"] == "user-refined"
-    assert document["spheres"][0]["center_rc"] == pytest.approx([row, col], abs=0.2)
+    assert document["spheres"][0]["center_xy"] == pytest.approx([col, row], abs=0.2)  # [x, y]
 
 
 def test_no_sphere_is_one_line_and_exit_code_2(tmp_path, capsys):
