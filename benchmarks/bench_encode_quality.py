@@ -7,7 +7,7 @@ at quality 95, written, read back and rendered at every light with rtiflow's ref
 (relight's Gaussian RBF kernel unless noted); the table gives the mean over the three items. The
 reference tool's figures on the same split (relight, sRGB mode, q95) are quoted for comparison.
 "bilinear 18, former prior" is the BILINEAR default before the kriging prior (the Gaussian /
-polynomial prior search at relight's 8×8 grid), selected with ``encode.fit_bases.BILINEAR_PRIOR``.
+polynomial prior search at relight's 8×8 grid), selected with ``EncodeOptions(prior="gaussian")``.
 
 Run ``python benchmarks/bench_encode_quality.py [--all]`` (about 5 minutes on a 2-core machine,
 10 with ``--all``); it writes ``benchmarks/results/encode_quality.md``. Set ``RTIFLOW_DATASETS``
@@ -17,7 +17,6 @@ if the data is elsewhere.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 import tempfile
@@ -30,7 +29,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from formats.lp import read_lp  # noqa: E402
-import encode.fit_bases as fit_bases  # noqa: E402
 from encode.bundle import read_bundle, write_bundle  # noqa: E402
 from encode.encoder import encode_images, holdout_indices  # noqa: E402
 from encode.images import match_images, read_image  # noqa: E402
@@ -99,17 +97,6 @@ NOTES = [
 ]
 
 
-@contextlib.contextmanager
-def bilinear_prior(family):
-    """Select BILINEAR's prior family for the encodes inside (None: the default)."""
-    saved = fit_bases.BILINEAR_PRIOR
-    fit_bases.BILINEAR_PRIOR = family or saved
-    try:
-        yield
-    finally:
-        fit_bases.BILINEAR_PRIOR = saved
-
-
 def describe(r: dict) -> str:
     """The chosen kernel widths / prior of one encode, and the plane qualities, as text."""
     prior, parts = r["prior"], []
@@ -173,11 +160,8 @@ def cross_validation(name: str, parts) -> str:
 
 
 def measure(matched, images, method, options, kernel, scratch: Path) -> dict:
-    options = dict(options)
-    family = options.pop("prior", None)
     start = time.perf_counter()
-    with bilinear_prior(family):
-        bundle = encode_images(matched.paths, matched.lights, method=method, holdout=HOLDOUT, **options)
+    bundle = encode_images(matched.paths, matched.lights, method=method, holdout=HOLDOUT, **options)
     seconds = time.perf_counter() - start
     folder = write_bundle(scratch / f"b{time.monotonic_ns()}", bundle)
     size_kb = sum(f.stat().st_size for f in folder.iterdir()) / 1024

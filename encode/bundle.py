@@ -1,4 +1,4 @@
-"""Reading and writing relight-format web bundles (``info.json`` + ``plane_N.jpg``).
+"""Reading and writing relight-format web bundles (``info.json`` + ``plane_N.jpg``, or WebP/AVIF planes).
 
 The writer follows relight's current layout (reference ``relight-format.md`` §1): the basis inline
 in ``info.json``, one ``materials`` entry with per-plane ``scale``/``bias`` (and ``range`` for the
@@ -6,8 +6,10 @@ PCA types), keys in relight's order, and coefficient planes three per JPEG, neve
 and with no ICC profile and no EXIF. Planes whose three channels are independent coefficients
 (mrgb, mycc, lrgb) are stored as RGB JPEGs (Adobe transform 0); planes whose channels are the R, G
 and B of one term (colorspace ``rgb``: ptm, hsh) are stored as YCbCr 4:4:4, as relight does: the
-channels are strongly correlated there, and the colour transform makes them about half the size. Writing is atomic: the
-bundle is built in a temporary folder beside the target and renamed into place.
+channels are strongly correlated there, and the colour transform makes them about half the size.
+A bundle whose ``format`` is ``webp`` or ``avif`` holds one greyscale image per plane instead
+(:func:`formats.bundle.plane_images`, :mod:`encode.codecs`); only rtiflow's viewer reads those.
+Writing is atomic: the bundle is built in a temporary folder beside the target and renamed into place.
 
 The reader takes any relight bundle, including the reference tool's older ones (one shared
 ``scale``, ``sigma`` on every type, no ``quality``/``colorprofile``, the basis in
@@ -35,10 +37,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageFile
+from PIL import Image, UnidentifiedImageError
 
+from encode.codecs import decode_plane_image, write_plane_image
 from encode.errors import BundleError
-from formats.bundle import PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
+from formats.bundle import NORMALS_FILE, PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
 from formats.durable import staged_folder
 from formats.images import read_header, read_image
 from formats.info_json import bundle_folder, format_info, parse_info
@@ -74,24 +77,6 @@ def writer_threads(width: int, height: int) -> int:
     (2, 1)
     """
     return 2 if 2 * _BYTES_PER_PIXEL * width * height <= WRITER_MEMORY else 1
-
-
-def _save_jpeg(path: Path, rgb: np.ndarray, quality: int, *, keep_rgb: bool, rgbx: np.ndarray | None = None) -> None:
-    # keep_rgb: store R, G, B as they are (Adobe transform 0) instead of converting to YCbCr;
-    # subsampling=0: 4:4:4. No icc_profile and no exif are passed, so none are written.
-    # With optimize=True Pillow buffers the whole JPEG, sized 2·W·H for q ≥ 95: too small for a
-    # detailed 4:4:4 plane ("broken data stream"). Its buffer is at least MAXBLOCK, so raise
-    # that (only ever upwards, which keeps concurrent saves safe).
-    # The plane is copied once, into Pillow's own 4-byte pixel layout (RGBX), which Pillow then
-    # uses in place: the same JPEG bytes as an RGB image, with one copy instead of two. ``rgbx``,
-    # a (H, W, 4) uint8 buffer, is reused if given (faulting in fresh pages costs more than the copy).
-    height, width = rgb.shape[:2]
-    ImageFile.MAXBLOCK = max(ImageFile.MAXBLOCK, 3 * width * height + 65536)
-    if rgbx is None or rgbx.shape != (height, width, 4) or rgbx.dtype != np.uint8:
-        rgbx = np.empty((height, width, 4), np.uint8)
-    rgbx[..., :3] = rgb
-    image = Image.frombuffer("RGBX", (width, height), rgbx, "raw", "RGBX", 0, 1)
-    image.save(path, format="JPEG", quality=int(quality), subsampling=0, optimize=True, keep_rgb=keep_rgb)
 
 
 def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
@@ -148,6 +133,8 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
         with staged_folder(target, overwrite=overwrite) as temp:
             _write_planes(temp, bundle)
+            if bundle.normals is not None:
+                Image.fromarray(np.ascontiguousarray(bundle.normals), "RGB").save(temp / NORMALS_FILE, format="PNG")
             (temp / "info.json").write_text(text, encoding="utf-8")
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename and str(exc.filename) != str(target) else ""
@@ -156,7 +143,7 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
 
 
 def plane_qualities(info: BundleInfo) -> list[int]:
-    """The JPEG quality of each plane image: the rate control's choice, else ``info.quality``.
+    """The quality of each plane image: the rate control's choice, else ``info.quality``.
 
     The choice is recorded under ``rtiflow.rate.plane_quality`` (:mod:`encode.ratecontrol`);
     relight's one ``quality`` field then holds the highest of them.
@@ -168,33 +155,31 @@ def plane_qualities(info: BundleInfo) -> list[int]:
     >>> plane_qualities(info)
     [90, 90, 90]
     """
+    count = len(info.images)
     chosen = (info.extra.get("rate") or {}).get("plane_quality")
-    if chosen is not None and len(chosen) == info.njpegs:
+    if chosen is not None and len(chosen) == count:
         return [int(q) for q in chosen]
-    return [int(info.quality)] * info.njpegs
+    return [int(info.quality)] * count
 
 
 def _write_planes(folder: Path, bundle: Bundle) -> None:
-    """Write the bundle's plane JPEGs into ``folder``, two at a time when memory allows."""
+    """Write the bundle's plane images into ``folder``, two at a time when memory allows."""
     # Pillow releases the GIL while it encodes: two planes at a time use both cores, when
     # their working memory fits the writer's budget.
     buffers = threading.local()  # one RGBX buffer per writer thread, reused plane after plane
+    info = bundle.info
+    qualities = plane_qualities(info)
+    images = info.images
 
-    qualities = plane_qualities(bundle.info)
+    def save(k: int) -> None:
+        name, channels = images[k]
+        if info.format == "jpg" and getattr(buffers, "rgbx", None) is None:
+            buffers.rgbx = np.empty((info.height, info.width, 4), np.uint8)
+        write_plane_image(folder / name, bundle.planes[..., channels[0] : channels[-1] + 1], info.format,
+                          qualities[k], keep_rgb=info.colorspace != "rgb", rgbx=getattr(buffers, "rgbx", None))
 
-    def save(j: int) -> None:
-        if getattr(buffers, "rgbx", None) is None:
-            buffers.rgbx = np.empty((bundle.info.height, bundle.info.width, 4), np.uint8)
-        _save_jpeg(
-            folder / f"plane_{j}.jpg",
-            bundle.planes[..., 3 * j : 3 * j + 3],
-            qualities[j],
-            keep_rgb=bundle.info.colorspace != "rgb",
-            rgbx=buffers.rgbx,
-        )
-
-    with ThreadPoolExecutor(max_workers=writer_threads(bundle.info.width, bundle.info.height)) as pool:
-        for saving in [pool.submit(save, j) for j in range(bundle.info.njpegs)]:
+    with ThreadPoolExecutor(max_workers=writer_threads(info.width, info.height)) as pool:
+        for saving in [pool.submit(save, k) for k in range(len(images))]:
             saving.result()
 
 
@@ -249,6 +234,22 @@ def _load_plane(path: Path, info: BundleInfo) -> np.ndarray:
     return image[..., ::-1]
 
 
+def _load_mono(path: Path, info: BundleInfo) -> np.ndarray:
+    """Decode one greyscale WebP/AVIF plane to (H, W, 1) uint8, its size checked before decoding."""
+    if not path.is_file():
+        raise BundleError(f"{path}: missing plane image")
+    try:
+        with Image.open(path, formats=[info.format.upper()]) as image:
+            size = image.size
+        if size != (info.width, info.height):
+            raise BundleError(f"{path}: plane is {size[0]}x{size[1]}, info.json says {info.width}x{info.height}")
+        return decode_plane_image(path, info.format, 1)
+    except (UnidentifiedImageError, SyntaxError, ValueError) as exc:
+        raise BundleError(f"{path}: not a readable {info.format.upper()} plane image ({exc})") from None
+    except OSError as exc:
+        raise BundleError(f"{path}: cannot decode the plane image ({exc.strerror or exc})") from None
+
+
 def read_bundle(path) -> Bundle:
     """Read a whole bundle: its info and every plane image.
 
@@ -278,7 +279,11 @@ def read_bundle(path) -> Bundle:
     """
     info = read_info(path)
     folder = bundle_folder(path)
-    planes = np.empty((info.height, info.width, 3 * info.njpegs), dtype=np.uint8)
-    for j in range(info.njpegs):
-        planes[..., 3 * j : 3 * j + 3] = _load_plane(folder / f"plane_{j}.jpg", info)
-    return Bundle(info, planes)
+    planes = np.zeros((info.height, info.width, 3 * info.njpegs), dtype=np.uint8)
+    load = _load_plane if info.format == "jpg" else _load_mono
+    for name, channels in info.images:
+        planes[..., channels[0] : channels[-1] + 1] = load(folder / name, info)
+    normals = None
+    if (folder / NORMALS_FILE).is_file():
+        normals = np.ascontiguousarray(_load_plane(folder / NORMALS_FILE, info))
+    return Bundle(info, planes, normals)

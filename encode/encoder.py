@@ -24,16 +24,21 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import io
 import threading
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from encode.bundle import Bundle, BundleInfo, jpeg_count, write_bundle
 from encode.errors import InputError
 from encode.fit import one_blas_thread, quantised_band
 from encode.fit_bases import fit_method
 from encode.images import check_images, read_image_uint8
+from encode.nearlight import GRID as NEAR_GRID
+from encode.nearlight import NearLights, correct_stack
+from encode.normals import normal_maps_from_stack, normals_to_rgb8
 from encode.options import (
     DEFAULT_PLANES,
     METHODS,
@@ -45,6 +50,7 @@ from encode.options import (
 from encode.ratecontrol import RateChoice, choose_rate
 from encode.render import render
 from encode.stack import PixelStack, band_rows_for, run_parallel
+from formats.bundle import CODECS, NORMALS_FILE
 from formats.info_json import format_info
 from formats.overlap import check_outside_inputs
 
@@ -155,6 +161,15 @@ def _light_errors(info: BundleInfo, planes: np.ndarray, pick: np.ndarray, sample
                      for j, light in enumerate(info.lights)])
 
 
+def _gather_sample(stack: PixelStack, pick: np.ndarray, sample: np.ndarray) -> None:
+    """Fill ``sample`` (S, N, 3) with the stack's pixels ``pick`` (sorted flat indices), band by band."""
+    for b, (r0, r1) in enumerate(stack.bands):
+        lo, hi = np.searchsorted(pick, [r0 * stack.width, r1 * stack.width])
+        if hi > lo:
+            data = stack.read_band(b)
+            sample[lo:hi] = data[:, :, pick[lo:hi] - r0 * stack.width].transpose(2, 0, 1)
+
+
 def _cv_psnr(extra: dict) -> float | None:
     """The leave-one-light-out PSNR the fit's tuning measured, if it ran."""
     for key in ("prior", "sigma", "ridge"):
@@ -164,13 +179,19 @@ def _cv_psnr(extra: dict) -> float | None:
     return None
 
 
-def _rate(info: BundleInfo, planes: np.ndarray, opts: EncodeOptions, pick, sample, fit_extra: dict) -> RateChoice:
+def _rate(info: BundleInfo, planes: np.ndarray, opts: EncodeOptions, pick, sample, fit_extra: dict,
+          normals: np.ndarray | None) -> RateChoice:
     """The plane images' qualities (:mod:`encode.ratecontrol`) for ``opts``."""
     if opts.quality is not None:
         return choose_rate(planes, info, quality=opts.quality)
+    overhead = len(format_info(info))  # the bytes that do not depend on the qualities
+    if normals is not None:
+        buffer = io.BytesIO()
+        Image.fromarray(normals, "RGB").save(buffer, format="PNG")
+        overhead += len(buffer.getvalue())
     return choose_rate(planes, info, target_kb=opts.target_kb, target_psnr=opts.target_psnr,
                        light_mse=_light_errors(info, planes, pick, sample), cv_psnr=_cv_psnr(fit_extra),
-                       overhead=len(format_info(info)))
+                       overhead=overhead)
 
 
 def _options(options: EncodeOptions | None, keywords: dict) -> EncodeOptions:
@@ -230,6 +251,10 @@ def encode_images(
     opts = _options(options, keywords)
     method = opts.method
     paths = [Path(p) for p in paths]
+    near = None
+    if opts.light_model == "near":  # lights are LED positions in mm; the bundle keeps their directions
+        near = NearLights(np.asarray(lights, dtype=np.float64), opts.pixel_size_mm)
+        lights = near.directions
     ell = _check_lights(lights, len(paths))
     held = holdout_indices(len(paths), opts.holdout)
     fit = np.setdiff1d(np.arange(len(paths)), held)
@@ -247,7 +272,7 @@ def encode_images(
     sample = np.empty((pick.size, nfit, 3), np.uint8)
     band_rows = band_rows_for(width, nfit, band_bytes=band_bytes)
     stack = PixelStack(tmp_dir, count=nfit, height=height, width=width, band_rows=band_rows)
-    total = nfit + len(stack.bands)
+    total = nfit + len(stack.bands) * (1 + bool(opts.normals) + (near is not None))
     done = [0]
 
     def tick() -> None:
@@ -270,6 +295,11 @@ def encode_images(
 
         run_parallel(load, nfit, opts.workers, tick)
         one_blas_thread()  # the workers are the parallelism: one BLAS thread each
+        if near is not None:
+            fit_near = NearLights(near.positions_mm[fit], near.pixel_size_mm)
+            correct_stack(stack, fit_near, stored="linear" if opts.colorprofile == "RGB" else "srgb",
+                          workers=opts.workers, tick=tick)
+            _gather_sample(stack, pick, sample)
         fitted = fit_method(
             sample,
             ell[fit],
@@ -280,9 +310,15 @@ def encode_images(
             sigma=opts.sigma,
             regularisation=opts.regularisation,
             resolution=opts.resolution,
+            prior=opts.prior,
         )
         nplanes = opts.planes
         planes = _project(stack, fitted, nplanes, opts.workers, tick)
+        normals = None
+        if opts.normals:  # photometric stereo on the same stack: nothing is decoded twice
+            maps = normal_maps_from_stack(stack, ell[fit], stored="linear" if opts.colorprofile == "RGB" else "srgb",
+                                          workers=opts.workers, tick=tick)
+            normals = normals_to_rgb8(maps.normals)
     finally:
         stack.close()
     extra = {
@@ -298,6 +334,11 @@ def encode_images(
         extra["ycc_base"] = opts.ycc_base
     if opts.warnings:
         extra["warnings"] = list(opts.warnings)
+    if near is not None:
+        extra["light_model"] = {"model": "near", "positions_mm": near.positions_mm[fit].round(3).tolist(),
+                                "pixel_size_mm": near.pixel_size_mm, "grid": NEAR_GRID}
+    if normals is not None:
+        extra["normals"] = {"file": NORMALS_FILE, "method": maps.method, "fit_lights": nfit}
     info = BundleInfo(
         width=width,
         height=height,
@@ -307,13 +348,15 @@ def encode_images(
         lights=ell[fit],
         quality=95 if opts.quality is None else opts.quality,  # the rate control sets it
         colorprofile=opts.colorprofile,
+        format=CODECS[opts.codec],
+        pixel_size_mm=opts.pixel_size_mm,
         extra=extra,
         **fitted.info,
     )
-    rate = _rate(info, planes, opts, pick, sample, fitted.extra)
+    rate = _rate(info, planes, opts, pick, sample, fitted.extra, normals)
     sample = None  # the pixel sample is no longer needed
     extra["rate"] = rate.record()
-    return Bundle(dataclasses.replace(info, quality=max(rate.qualities), extra=extra), planes)
+    return Bundle(dataclasses.replace(info, quality=max(rate.qualities), extra=extra), planes, normals)
 
 
 def encode_folder_to(
@@ -371,4 +414,4 @@ def retarget(bundle: Bundle, target_bytes: float) -> Bundle:
     curves = measure_curves(bundle.planes, info, overhead=len(format_info(info)))
     chosen = choose_qualities(curves, target_bytes=target_bytes)
     rate = {**info.extra["rate"], "plane_quality": list(chosen)}
-    return Bundle(dataclasses.replace(info, quality=max(chosen), extra={**info.extra, "rate": rate}), bundle.planes)
+    return dataclasses.replace(bundle, info=dataclasses.replace(info, quality=max(chosen), extra={**info.extra, "rate": rate}))

@@ -35,12 +35,14 @@ import numpy as np
 from encode.bundle import Bundle
 from encode.encoder import holdout_indices
 from encode.errors import InputError
-from encode.images import read_image
 from encode.quality import evaluate_bundle
 from encode.report import error_map
-from formats.colour import srgb_decode
+from formats.colour import srgb_decode, srgb_encode
+from formats.images import full_scale
+from formats.images import read_image as read_image_file
 
 __all__ = [
+    "WORKERS",
     "Holdout",
     "choose_holdout",
     "evaluate_folder",
@@ -48,6 +50,11 @@ __all__ = [
     "recorded_holdout",
     "worst_error_map",
 ]
+
+
+#: Lights :func:`evaluate_folder` measures at once: the threads the encoder decodes and
+#: projects on by default (``encode.options.EncodeOptions.workers``).
+WORKERS = 2
 
 
 class Holdout(NamedTuple):
@@ -123,28 +130,62 @@ def choose_holdout(bundle: Bundle, count: int, *, every: int | None = None, bund
     return Holdout(held, note)
 
 
+def _display_values(stored: np.ndarray, space: str, linear: bool) -> np.ndarray:
+    """Decoded samples as the bundle's planes see them: float32 in 0..255.
+
+    The arithmetic of :func:`encode.images.read_image` (``space`` ``"auto"``: 8-bit is sRGB,
+    16-bit and float are linear and get the sRGB curve), then the linearisation of linear
+    (``"RGB"``) planes; ``tests/encode/test_encode_evaluation.py`` holds the two equal.
+    """
+    values = stored.astype(np.float64) / full_scale(stored.dtype)
+    if space == "linear" or (space == "auto" and stored.dtype != np.uint8):
+        values = srgb_encode(values)
+    image = (values * 255.0).astype(np.float32)
+    return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
+
+
 def image_loader(bundle: Bundle, paths: Sequence[os.PathLike | str]) -> Callable[[int], np.ndarray]:
     """Return ``load(i)``: the ``i``-th image as the bundle's planes see it, 0..255 float32.
 
     Read in the input space the bundle records (``srgb`` or ``linear``; else ``auto``), and
-    linearised when the bundle's colour profile is linear ``RGB``.
+    linearised when the bundle's colour profile is linear ``RGB``: the values of
+    :func:`encode.images.read_image`. 8- and 16-bit samples go through a table of every
+    stored value, made once (a 16-bit frame's sRGB curve costs ten times its decoding);
+    ``load`` may be called from several threads.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from types import SimpleNamespace
+    >>> path = Path(tempfile.mkdtemp()) / "a.png"
+    >>> _ = cv2.imwrite(str(path), np.full((1, 1, 3), 65535 // 2, np.uint16))
+    >>> bundle = SimpleNamespace(info=SimpleNamespace(extra={}, colorprofile="sRGB"))
+    >>> round(float(image_loader(bundle, [path])(0)[0, 0, 0]), 3)  # linear 0.5 in sRGB units
+    187.515
     """
     extra = bundle.info.extra if isinstance(bundle.info.extra, dict) else {}
     space = extra.get("input_space", "auto")
     space = space if space in ("srgb", "linear") else "auto"
     linear = bundle.info.colorprofile == "RGB"
     files = [Path(p) for p in paths]
+    tables: dict[np.dtype, np.ndarray] = {}
 
     def load(i: int) -> np.ndarray:
-        image = read_image(files[i], space=space)
-        return srgb_decode(image / np.float32(255)) * np.float32(255) if linear else image
+        stored = read_image_file(files[i], channels="rgb", error=InputError)
+        if stored.dtype not in (np.uint8, np.uint16):
+            return _display_values(stored, space, linear)
+        table = tables.get(stored.dtype)
+        if table is None:  # two threads may both make it: the same table
+            every = np.arange(np.iinfo(stored.dtype).max + 1, dtype=stored.dtype)
+            table = tables.setdefault(stored.dtype, _display_values(every, space, linear))
+        return np.take(table, stored)
 
     return load
 
 
 def evaluate_folder(bundle: Bundle, paths: Sequence[os.PathLike | str], lights, *,
                     names: Sequence[str] | None = None, holdout: Sequence[int] | None = None,
-                    rbf_kernel: str = "sigma", progress=None) -> dict:
+                    rbf_kernel: str = "sigma", progress=None, workers: int = WORKERS) -> dict:
     """Compare the bundle's renders with the image files at their lights.
 
     Parameters
@@ -161,6 +202,9 @@ def evaluate_folder(bundle: Bundle, paths: Sequence[os.PathLike | str], lights, 
     rbf_kernel : {"sigma", "adaptive"}
         Passed to :func:`encode.render.render`.
     progress : callable(done, total), optional
+    workers : int, optional
+        Lights measured at once, on as many threads (default: as many as the encoder's
+        ``EncodeOptions.workers``).
 
     Returns
     -------
@@ -178,7 +222,7 @@ def evaluate_folder(bundle: Bundle, paths: Sequence[os.PathLike | str], lights, 
     if holdout is None:
         holdout = recorded_holdout(bundle.info.extra) or []
     return evaluate_bundle(bundle, image_loader(bundle, paths), lights, names=names, holdout=holdout,
-                           rbf_kernel=rbf_kernel, progress=progress)
+                           rbf_kernel=rbf_kernel, progress=progress, workers=workers)
 
 
 def worst_error_map(bundle: Bundle, paths: Sequence[os.PathLike | str], lights, result: dict, *,

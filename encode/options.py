@@ -16,6 +16,8 @@ import re
 from dataclasses import dataclass, field, fields
 
 from encode.errors import OptionError
+from encode.resample import PRIOR_FAMILIES
+from formats.bundle import CODECS
 
 __all__ = [
     "METHODS",
@@ -50,6 +52,8 @@ YCC_BASES = ("bilinear", "rbf")
 SPACES = ("auto", "srgb", "linear")
 #: Space of the planes: sRGB display values or linear RGB.
 COLORPROFILES = ("sRGB", "RGB")
+#: How the lights are modelled: one direction per image, or LED positions (:mod:`encode.nearlight`).
+LIGHT_MODELS = ("directional", "near")
 #: Default sample budget: 32 MB of float32 samples (about 58,000 pixels for 48 lights; the
 #: RealRTI scores do not change between 16 and 64 MB).
 DEFAULT_SAMPLE_BUDGET = ("MB", 32.0)
@@ -159,6 +163,24 @@ class EncodeOptions:
         0.1 dB of in-sample PSNR, or to meet ``target_kb`` / ``target_psnr``.
     target_kb : float, optional
         The bundle's size in kilobytes (info.json included): the best rendering that fits.
+    codec : {"jpeg", "webp", "avif"}
+        How the plane images are coded (:data:`formats.bundle.CODECS`). ``jpeg``, the default,
+        is relight's layout, the one OpenLIME and relight read; ``avif`` and ``webp`` store one
+        greyscale image per plane for rtiflow's viewer. At the same rendered error AVIF needs
+        0.75 times JPEG's bytes and WebP 1.00-1.19 times (RealRTI items 3/7/10,
+        benchmarks/results/encode_codecs.md); AVIF encodes about 10 times slower.
+    light_model : {"directional", "near"}
+        ``directional``: the lights are directions (or positions, used as the directions from
+        the image centre). ``near``: the lights are LED positions in mm (dome frame) and every
+        pixel is corrected for its own light directions and the inverse-square falloff before
+        the fit (:mod:`encode.nearlight`); needs ``pixel_size_mm``. The bundle records the
+        directions from the image centre either way, so every viewer renders it.
+    pixel_size_mm : float, optional
+        Size of a pixel on the object plane (mm), written as ``pixelSizeInMM``; needed by ``near``.
+    normals : bool
+        Also compute surface normals by photometric stereo from the same stack (the robust
+        method of :mod:`encode.photometric`) and store them in the bundle as ``normals.png``
+        (relight-cli's file: 8-bit, (n + 1)/2), which the viewer's normals modes use.
     target_psnr : float, optional
         A held-out PSNR (dB) as the leave-one-light-out cross-validation predicts it: the fewest
         bytes that reach it (the best the fit allows when it cannot). Not with a given ``sigma``
@@ -168,6 +190,11 @@ class EncodeOptions:
     regularisation : float, optional
         Bilinear Tikhonov weight (> 0), or ptm/lptm/hsh ridge weight (>= 0, 0 is plain least
         squares); None: cross-validated.
+    prior : {"kriging", "gaussian"}
+        Bilinear (and bilinear-based ``ycc``): the family of resampling prior the
+        cross-validation searches. ``kriging`` (the default) beat relight's Gaussian kernel /
+        polynomial prior (``gaussian``) by 0.6-1.7 dB held-out on RealRTI items 3/7/10
+        (benchmarks/results/encode_quality.md); a given ``sigma`` always means ``gaussian``.
     resolution : int
         Bilinear (and bilinear-based ``ycc``) grid side, 3 to 20. The default 12 (relight's is
         8) was measured with the kriging prior on RealRTI items 3/7/10, 18 planes: 31.90 dB
@@ -223,8 +250,13 @@ class EncodeOptions:
     quality: int | None = None
     target_kb: float | None = None
     target_psnr: float | None = None
+    codec: str = "jpeg"
+    light_model: str = "directional"
+    pixel_size_mm: float | None = None
+    normals: bool = False
     sigma: float | None = None
     regularisation: float | None = None
+    prior: str = "kriging"
     resolution: int = 12
     holdout: int | None = None
     space: str = "auto"
@@ -246,6 +278,9 @@ class EncodeOptions:
         if method == "ycc":
             if ycc_planes is None:
                 total = DEFAULT_PLANES["ycc"] if planes is None else int(planes)
+                if total % 3 or not 6 <= total <= 36:  # the split is the planes' own: blame them
+                    raise OptionError("planes", f"planes: ycc takes a multiple of 3 from 6 to 36 (NY = NC = "
+                                      f"planes/3 unless ycc_planes says otherwise), got {total}")
                 ycc_planes = (total // 3, total // 3)
             try:
                 ny, nc = (int(v) for v in ycc_planes)
@@ -308,6 +343,23 @@ class EncodeOptions:
                 raise OptionError("regularisation", f"regularisation must be {rule}, got {self.regularisation!r}")
         resolution = _integer("resolution", self.resolution, 3, 20, rule="an integer from 3 to 20")
         holdout = check_holdout(self.holdout)
+        if self.light_model not in LIGHT_MODELS:
+            raise OptionError("light_model", f"light_model must be directional or near, got {self.light_model!r}")
+        pixel_size_mm = self.pixel_size_mm
+        if pixel_size_mm is not None:
+            pixel_size_mm = _number("pixel_size_mm", pixel_size_mm, rule="a positive number of mm")
+            if not 0 < pixel_size_mm <= 1000:
+                raise OptionError("pixel_size_mm", f"pixel_size_mm must be a positive number of mm up to 1000, "
+                                  f"got {self.pixel_size_mm!r}")
+        if self.light_model == "near" and pixel_size_mm is None:
+            raise OptionError("pixel_size_mm", "pixel_size_mm: the near light model needs the pixel size on the "
+                              "object plane (or the imaged width in mm)")
+        if not isinstance(self.normals, bool):
+            raise OptionError("normals", f"normals must be True or False, got {self.normals!r}")
+        if self.prior not in PRIOR_FAMILIES:
+            raise OptionError("prior", f"prior must be kriging or gaussian, got {self.prior!r}")
+        if self.codec not in CODECS:
+            raise OptionError("codec", f"codec must be one of {', '.join(CODECS)}, got {self.codec!r}")
         if self.space not in SPACES:
             raise OptionError("space", f"space must be auto, srgb or linear, got {self.space!r}")
         if self.colorprofile not in COLORPROFILES:
@@ -327,6 +379,7 @@ class EncodeOptions:
             ("resolution", resolution),
             ("holdout", holdout),
             ("sample_budget", sample_budget),
+            ("pixel_size_mm", pixel_size_mm),
             ("workers", workers),
             ("warnings", tuple(warnings)),
         ):

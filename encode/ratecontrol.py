@@ -1,4 +1,4 @@
-"""Rate control: a JPEG quality per plane image, chosen for the rendered image, not the planes.
+"""Rate control: a quality per plane image, chosen for the rendered image, not the planes.
 
 The coefficient planes do not matter equally: a PCA bundle's first planes carry most of the
 energy, and the renderer multiplies each plane by its ``scale`` and by the basis at the light,
@@ -10,10 +10,12 @@ error ``e_p`` is ``w_p · mean(e_p²)`` with
 
 (``m_p(l)`` is row ``p`` of :func:`encode.render.plane_weights`): :func:`plane_importance`. The
 errors of different planes add up (their JPEG errors are independent, the basis is orthogonal),
-so the rendered error of the bundle is ``Σ_j D_j(q_j)`` over its plane images ``j``.
+so the rendered error of the bundle is ``Σ_j D_j(q_j)`` over its plane images ``j`` (three
+planes per JPEG, one per WebP or AVIF image: :func:`formats.bundle.plane_images`).
 
-:func:`measure_curves` encodes each plane image at every quality of :data:`QUALITIES` (on a
-sample of tiles for large images) and records its bytes and its ``D_j``;
+:func:`measure_curves` encodes each plane image at every quality of its format
+(:data:`encode.codecs.QUALITIES`; on a sample of tiles for large images) and records its bytes
+and its ``D_j``;
 :func:`choose_qualities` then picks one quality per image at equal slope (a Lagrange multiplier
 λ: each image minimises ``bytes + λ·D``), searching λ to meet a byte budget or a distortion
 budget. On RealRTI items 3, 7 and 10 (bilinear, 12-18 planes) the default budget keeps the
@@ -30,13 +32,13 @@ Examples
 
 from __future__ import annotations
 
-import io
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image, ImageFile
 
+from encode.codecs import QUALITIES as FORMAT_QUALITIES
+from encode.codecs import decode_plane_image, encode_plane_image
 from formats.bundle import BundleInfo
 
 __all__ = [
@@ -52,8 +54,8 @@ __all__ = [
     "jpeg_bytes",
 ]
 
-#: The qualities a plane image may get (libjpeg's scale: 1..100).
-QUALITIES = (20, 30, 40, 50, 60, 70, 80, 85, 90, 95)
+#: The qualities a plane JPEG may get (libjpeg's scale: 1..100); other formats have their own.
+QUALITIES = FORMAT_QUALITIES["jpg"]
 #: Images larger than this many pixels are measured on a sample of tiles.
 FULL_MEASURE_PIXELS = 640 * 640
 #: Side of a sampled tile (a multiple of the 8-pixel JPEG block).
@@ -114,12 +116,7 @@ def plane_importance(info: BundleInfo) -> np.ndarray:
 
 def jpeg_bytes(rgb: np.ndarray, quality: int, *, keep_rgb: bool) -> bytes:
     """Encode an (H, W, 3) uint8 plane image as the bundle writer does (4:4:4, optimised)."""
-    height, width = rgb.shape[:2]
-    ImageFile.MAXBLOCK = max(ImageFile.MAXBLOCK, 3 * width * height + 65536)
-    buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb), "RGB").save(
-        buffer, format="JPEG", quality=int(quality), subsampling=0, optimize=True, keep_rgb=keep_rgb)
-    return buffer.getvalue()
+    return encode_plane_image(rgb, "jpg", quality, keep_rgb=keep_rgb)
 
 
 def _tiles(height: int, width: int, seed: int = 0) -> list[tuple[slice, slice]]:
@@ -142,7 +139,7 @@ def _sample(planes: np.ndarray) -> tuple[np.ndarray, float]:
     return strip, (height * width) / (strip.shape[0] * strip.shape[1])
 
 
-def measure_curves(planes: np.ndarray, info: BundleInfo, *, qualities=QUALITIES, overhead: float = 0.0,
+def measure_curves(planes: np.ndarray, info: BundleInfo, *, qualities=None, overhead: float = 0.0,
                    workers: int = 2) -> PlaneCurves:
     """Encode every plane image of ``planes`` at every quality; return their :class:`PlaneCurves`.
 
@@ -151,33 +148,41 @@ def measure_curves(planes: np.ndarray, info: BundleInfo, *, qualities=QUALITIES,
     planes : ndarray of shape (H, W, 3·njpegs), uint8
         The quantised coefficient planes, as the bundle writer receives them.
     info : BundleInfo
-        Gives the plane importance and whether planes are stored as RGB or YCbCr.
-    qualities : sequence of int
+        Gives the plane importance, the format (``info.format``) and whether JPEG planes
+        are stored as RGB or YCbCr.
+    qualities : sequence of int, optional
+        Default: the format's (:data:`encode.codecs.QUALITIES`).
     overhead : float
         Bytes outside the plane images (``info.json``), added to every total.
     workers : int
         Plane images coded at once.
     """
-    weights = plane_importance(info)
+    fmt = info.format
+    if planes.ndim != 3 or planes.shape[2] < 3 * info.njpegs:
+        raise ValueError(f"planes must be (H, W, {3 * info.njpegs}) for {info.nplanes} planes, got {planes.shape}")
+    qualities = FORMAT_QUALITIES[fmt] if qualities is None else tuple(qualities)
+    weights = np.zeros(planes.shape[2])
+    weights[: info.nplanes] = plane_importance(info)
     keep_rgb = info.colorspace != "rgb"
     sample, factor = _sample(planes)
-    header = len(jpeg_bytes(np.zeros((8, 8, 3), np.uint8), 90, keep_rgb=keep_rgb))
-    njpegs = planes.shape[2] // 3
-    nbytes = np.zeros((njpegs, len(qualities)))
-    distortion = np.zeros((njpegs, len(qualities)))
+    units = [channels for _, channels in info.images]
+    header = len(encode_plane_image(np.zeros((8, 8, len(units[0])), np.uint8), fmt, 90, keep_rgb=keep_rgb))
+    nbytes = np.zeros((len(units), len(qualities)))
+    distortion = np.zeros((len(units), len(qualities)))
 
     def one(job: tuple[int, int]) -> None:
         j, k = job
-        rgb = np.ascontiguousarray(sample[..., 3 * j : 3 * j + 3])
-        data = jpeg_bytes(rgb, qualities[k], keep_rgb=keep_rgb)
-        back = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.float32)
-        error = ((back - rgb) ** 2).mean(axis=(0, 1), dtype=np.float64)
+        first, last = units[j][0], units[j][-1] + 1
+        pixels = np.ascontiguousarray(sample[..., first:last])
+        data = encode_plane_image(pixels, fmt, qualities[k], keep_rgb=keep_rgb)
+        back = decode_plane_image(data, fmt, last - first).astype(np.float32)
+        error = ((back - pixels) ** 2).mean(axis=(0, 1), dtype=np.float64)
         nbytes[j, k] = header + (len(data) - header) * factor
-        distortion[j, k] = float(weights[3 * j : 3 * j + 3] @ error)
+        distortion[j, k] = float(weights[first:last] @ error)
 
     # Pillow releases the GIL while it codes: two at a time use both cores.
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        list(pool.map(one, [(j, k) for j in range(njpegs) for k in range(len(qualities))]))
+        list(pool.map(one, [(j, k) for j in range(len(units)) for k in range(len(qualities))]))
     return PlaneCurves(tuple(int(q) for q in qualities), nbytes, distortion, float(overhead))
 
 
@@ -254,7 +259,7 @@ class RateChoice:
     Attributes
     ----------
     qualities : tuple of int
-        One JPEG quality per plane image.
+        One quality per plane image (the codec's own scale).
     mode : str
         ``"quality"`` (given), ``"auto"`` (at most :data:`DEFAULT_LOSS_DB` of in-sample PSNR),
         ``"target_kb"`` or ``"target_psnr"``.
@@ -329,9 +334,9 @@ def choose_rate(planes: np.ndarray, info: BundleInfo, *, quality: int | None = N
     overhead : float
         Bytes of ``info.json``.
     """
-    njpegs = planes.shape[2] // 3
+    count = len(info.images)
     if quality is not None:
-        return RateChoice((int(quality),) * njpegs, "quality", {})
+        return RateChoice((int(quality),) * count, "quality", {})
     curves = measure_curves(planes, info, overhead=overhead)
     if target_kb is not None:
         mode, chosen = "target_kb", choose_qualities(curves, target_bytes=1024.0 * target_kb)
@@ -341,7 +346,7 @@ def choose_rate(planes: np.ndarray, info: BundleInfo, *, quality: int | None = N
         cv_mse = 255.0**2 / 10 ** (cv_psnr / 10)
         allowed = 255.0**2 / 10 ** (target_psnr / 10) - cv_mse
         mode = "target_psnr"
-        chosen = (tuple(max(curves.qualities) for _ in range(njpegs)) if allowed <= 0
+        chosen = (tuple(max(curves.qualities) for _ in range(count)) if allowed <= 0
                   else choose_qualities(curves, max_distortion=allowed))
     else:
         if light_mse is None:

@@ -45,8 +45,9 @@ __all__ = ["render", "plane_weights", "to_uint8", "normalise_light", "RBF_KERNEL
 #: The RBF interpolation kernels: relight's (C++ and relight.js) and OpenLIME's.
 RBF_KERNELS = ("sigma", "adaptive")
 
-#: Number of plane values (rows × width × planes) a tile holds at most.
-TILE_VALUES = 1 << 22
+#: Number of plane values (rows × width × planes) a tile holds at most: a tile's float planes
+#: stay in the processor's cache (1 MiB; 4× more made a 1024×768 render half as fast again).
+TILE_VALUES = 1 << 18
 
 _TERM_WEIGHTS = {"ptm": ptm_weights, "hsh": hsh_weights, "sh": sh_weights}
 

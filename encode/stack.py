@@ -167,6 +167,17 @@ class PixelStack:
             done += got
         return buffer.reshape(self.count, 3, npix)
 
+    def write_band(self, band: int, data: np.ndarray) -> None:
+        """Replace band ``band`` with ``data``, uint8 of shape (N, 3, rows·width) as :meth:`read_band` gives it."""
+        r0, r1 = self.bands[band]
+        expected = (self.count, 3, (r1 - r0) * self.width)
+        if data.shape != expected or data.dtype != np.uint8:
+            raise ValueError(f"band data must be uint8 of shape {expected}, got {data.dtype} {data.shape}")
+        view = memoryview(np.ascontiguousarray(data).reshape(-1))
+        done = 0
+        while done < view.nbytes:
+            done += os.pwrite(self._fd, view[done:], self._offset(band) + done)
+
     def close(self) -> None:
         """Delete the temporary file and folder (idempotent)."""
         if self._fd >= 0:

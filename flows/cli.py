@@ -6,14 +6,18 @@ the parsed arguments and returns the exit code. This module only dispatches and 
 expected failure — the packages' base errors, :class:`flows.errors.FlowsError` and
 :class:`OSError` — into one line on stderr with exit code 2 (:func:`error_line`).
 
-Nothing here, nor in the command modules, imports Prefect: the commands that need it (``demo``,
-``batch``, ``recalibrate``) prepare it in their ``run()`` (:func:`flows.launch.begin_prefect`)
-before they look up a flow; the others never start a Prefect API.
+Nothing here, nor at the top of a command module, imports Prefect or a library package: the
+parser is built from :mod:`flows.commands.defaults`, so ``rtiflow --help``, ``--version`` and an
+argument error answer at once (``tests/flows/test_cli_light.py``). A command imports what it
+needs in its ``run()``; the ones that need Prefect (``demo``, ``batch``, ``recalibrate``) prepare
+it there (:func:`flows.launch.begin_prefect`) before they look up a flow.
 
 Examples
 --------
 >>> build_parser().prog
 'rtiflow'
+>>> FlowsError in expected_errors(), OSError in expected_errors()  # and the loaded packages' errors
+(True, True)
 >>> error_line(OptionError("--holdout", "must be an integer >= 2, got 1"))
 '--holdout: must be an integer >= 2, got 1'
 >>> error_line(NotADirectoryError(20, "Not a directory", "afile/x.png"))
@@ -26,14 +30,9 @@ import argparse
 import importlib
 import sys
 
-from calib.errors import CalibrationError
-from dome.errors import DomeError
-from encode.errors import EncodeError
-from flows.errors import FlowsError, OptionError
-from formats.errors import FormatError
-from publish.errors import PublishError
+from flows.errors import FlowsError, OptionError  # noqa: F401 - FlowsError: always expected
 
-__all__ = ["COMMAND_MODULES", "EXPECTED_ERRORS", "build_parser", "error_line", "main"]
+__all__ = ["COMMAND_MODULES", "EXPECTED_ERRORS", "build_parser", "error_line", "expected_errors", "main"]
 
 #: Subcommand modules, in the order ``rtiflow --help`` lists them. A module that is not there yet
 #: is skipped, so each part of the product can land on its own.
@@ -44,6 +43,7 @@ COMMAND_MODULES = (
     "develop",
     "calibrate",
     "encode",
+    "normals",
     "relight",
     "evaluate",
     "publish",
@@ -52,9 +52,48 @@ COMMAND_MODULES = (
     "recalibrate",
 )
 
-#: Errors that mean "bad input, a device problem or a file that cannot be written": reported as
-#: one line, exit code 2.
-EXPECTED_ERRORS = (DomeError, CalibrationError, EncodeError, PublishError, FormatError, FlowsError, OSError)
+#: Errors that mean "bad input, a device problem or a file that cannot be written", as
+#: ``(module, class)``: reported as one line, exit code 2 (with :class:`OSError`).
+EXPECTED_ERRORS = (
+    ("dome.errors", "DomeError"),
+    ("calib.errors", "CalibrationError"),
+    ("encode.errors", "EncodeError"),
+    ("publish.errors", "PublishError"),
+    ("formats.errors", "FormatError"),
+    ("flows.errors", "FlowsError"),
+)
+
+
+def expected_errors() -> tuple[type[BaseException], ...]:
+    """The classes of :data:`EXPECTED_ERRORS` whose packages are loaded, and :class:`OSError`.
+
+    A package that was never imported cannot have raised, so looking its errors up here keeps
+    the dispatcher from loading every library.
+    """
+    found = [getattr(sys.modules[module], name) for module, name in EXPECTED_ERRORS if module in sys.modules]
+    return (*found, OSError)
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print the installed version and exit (looked up only when asked)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"rtiflow {version()}")
+        parser.exit()
+
+
+def version() -> str:
+    """The version of the installed ``rtiflow`` distribution ("unknown" when not installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("rtiflow")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rtiflow",
         description="From the light dome to the web: capture, calibrate, encode and publish RTI.",
     )
+    parser.add_argument("--version", action=_VersionAction, help="print the version and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -101,7 +141,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     try:
         return int(args.func(args) or 0)
-    except EXPECTED_ERRORS as exc:
+    except Exception as exc:
+        if not isinstance(exc, expected_errors()):
+            raise
         print(f"rtiflow {args.command}: error: {error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

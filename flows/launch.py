@@ -30,12 +30,12 @@ import sys
 import time
 import urllib.parse
 
-from encode.errors import OptionError as EncodeOptionError
-from encode.options import METHODS, EncodeOptions
+from flows.commands import defaults
 from flows.dask import RunnerChoice
 from flows.errors import FlowsError, OptionError, SettingError
 
 __all__ = [
+    "add_method_options",
     "add_prefect_options",
     "add_settings_options",
     "ask_on_terminal",
@@ -69,14 +69,23 @@ def add_settings_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--lights", choices=("spheres", "profile"), default="spheres",
                        help="light directions from the spheres in the frames, or from --profile")
     group.add_argument("--profile", metavar="PROFILE.json", help="dome profile (with --lights profile)")
-    group.add_argument("--method", default=EncodeOptions.method, choices=METHODS, help="encoder")
-    group.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
-    group.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
-                       help="JPEG quality of every plane image (default: one per plane, chosen by rate control)")
-    group.add_argument("--target-kb", type=float, default=EncodeOptions.target_kb, metavar="KB",
+    add_method_options(group)
+    group.add_argument("--quality", type=int, metavar="Q",
+                       help="JPEG quality of every plane image, 1-100 (default: one per plane image, "
+                            "chosen so that the JPEGs cost at most 0.1 dB)")
+    group.add_argument("--target-kb", type=float, metavar="KB",
                        help="size of the bundle in kilobytes, instead of --quality")
-    group.add_argument("--holdout", type=int, default=0,
-                       help="hold every k-th light out of the fit, to measure unseen lights (0: none)")
+    group.add_argument("--holdout", type=int, default=0, metavar="K",
+                       help="hold every K-th light out of the fit, to measure unseen lights (0: none)")
+
+
+def add_method_options(group) -> None:
+    """Add ``--method`` and ``--planes``, worded and defaulted as ``rtiflow encode`` has them."""
+    group.add_argument("--method", default=defaults.METHOD, choices=defaults.METHODS, metavar="METHOD",
+                       help=f"encoding: {', '.join(defaults.METHODS)} (default: {defaults.METHOD}, the one "
+                       "that measures best per byte)")
+    group.add_argument("--planes", type=int, metavar="N",
+                       help=f"coefficient planes (default: {defaults.plane_defaults()})")
 
 
 #: The fields of :class:`flows.settings.PipelineSettings` that :func:`add_settings_options` sets,
@@ -120,9 +129,14 @@ def validation_error(exc, flags: dict[str, str]) -> FlowsError:
     a model's check raised (``error["ctx"]["error"]``), else the error's location (a field's own
     constraint). ``flags`` maps the fields to the options that set them.
     """
+    from encode.errors import OptionError as EncodeOptionError
+
     error = exc.errors()[0]
     cause = (error.get("ctx") or {}).get("error")
     if isinstance(cause, EncodeOptionError):
+        planes = (error.get("input") or {}).get("planes") if isinstance(error.get("input"), dict) else None
+        if cause.option == "ycc_planes" and flags.get("ycc_planes") == "--planes" and planes is not None:
+            return OptionError("--planes", defaults.ycc_split_problem(planes, split_option=False))
         if cause.option in flags:
             return OptionError.from_field(cause, flags[cause.option])
         return FlowsError(str(cause))
@@ -195,7 +209,8 @@ def begin_prefect(args: argparse.Namespace) -> float:
     """Prepare Prefect and start the local server in the background; return the start time.
 
     Call it first thing in a command, so that the server boots while the command imports
-    Prefect and the libraries; :func:`start_prefect` then waits for it.
+    Prefect and the libraries; :func:`start_prefect` then waits for it. A line on stderr says at
+    once what is being waited for (a turning one on a terminal, :class:`flows.spinner.Spinner`).
 
     Raises
     ------
@@ -204,12 +219,28 @@ def begin_prefect(args: argparse.Namespace) -> float:
     PrefectError
         Prefect cannot be prepared (:func:`flows.runtime.configure`).
     """
+    global _SPINNER
     started = time.perf_counter()
     api_url = check_api_url(getattr(args, "api_url", None))
     from flows import runtime
+    from flows.spinner import Spinner
 
-    runtime.configure(api_url=api_url, verbose=getattr(args, "verbose", False), start_server=True)
+    fresh = runtime.current() is None and not runtime.has_database()
+    rt = runtime.configure(api_url=api_url, verbose=getattr(args, "verbose", False), start_server=True)
+    # The local API's start is a wait worth a line anywhere; connecting to a named server is
+    # said only on a terminal (a cron job's log stays quiet when there is nothing to do).
+    if _SPINNER is None and (rt.local or sys.stderr.isatty()):
+        if rt.local:
+            first = " (first run here: creating its database)" if fresh else ""
+            text = f"starting Prefect's local API{first}…"
+        else:
+            text = f"connecting to Prefect at {rt.api_url or 'its ephemeral API'}…"
+        _SPINNER = Spinner(f"rtiflow {_command(args)}: {text}").start()
     return started
+
+
+#: The line :func:`begin_prefect` shows until :func:`start_prefect` has an answering API.
+_SPINNER = None
 
 
 def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tuple[object, float]:
@@ -226,12 +257,27 @@ def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tu
         The local server stopped or did not answer in time, or no Prefect API answers
         (:func:`flows.runtime.start_api`).
     """
+    global _SPINNER
     started = begin_prefect(args) if since is None else since
     from flows import runtime
 
-    rt = runtime.configure()
-    runtime.start_api()
-    return rt, time.perf_counter() - started
+    spinner, _SPINNER = _SPINNER, None
+    try:
+        rt = runtime.configure()
+        runtime.start_api()
+    except BaseException:
+        if spinner is not None:
+            spinner.stop()
+        raise
+    seconds = time.perf_counter() - started
+    if spinner is not None:
+        where = "local API" if rt.local else "API"
+        spinner.stop(f"rtiflow {_command(args)}: Prefect's {where} answers ({seconds:.1f} s)")
+    return rt, seconds
+
+
+def _command(args: argparse.Namespace) -> str:
+    return getattr(args, "command", None) or "flow"
 
 
 def ask_on_terminal(run) -> dict:

@@ -16,7 +16,6 @@ import contextlib
 import sys
 from collections.abc import Callable, Iterator
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -32,6 +31,8 @@ def progress_bar(description: str, *, disable: bool | None = None) -> Iterator[P
     disable : bool, optional
         Hide the bar. By default it is hidden when stderr is not a terminal.
     """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     if disable is None:
         disable = not sys.stderr.isatty()
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())

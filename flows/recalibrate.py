@@ -31,6 +31,7 @@ from flows.batch import chain_error, submit_pipeline
 from flows.deferred import deferred, public_name
 from flows.errors import BatchError, FlowsError
 from flows.fingerprint import fingerprint, read_record
+from flows.lightchange import light_change, lp_lights, profile_lights
 from flows.settings import PipelineSettings
 
 __all__ = ["recalibrate", "sessions_using_profile"]
@@ -80,7 +81,9 @@ def _recalibrate(
     Returns
     -------
     dict
-        ``lights`` (the new .lp, or the profile version) and ``republished``: {session id: page}.
+        ``lights`` (the new .lp, or the profile version), ``light_change`` (how far the lights
+        moved from the ones they replace: :meth:`flows.lightchange.LightChange.as_dict`, or
+        None when there were none) and ``republished``: {session id: page}.
 
     Raises
     ------
@@ -99,7 +102,9 @@ def _recalibrate(
         raise FlowsError("recalibrating a dome profile needs captures= (the sessions to republish)")
     if not (folder / "developed").is_dir():
         tasks.develop_task(str(folder))
+    before = profile_lights(profile)
     added = tasks.profile_task(str(folder), profile, dome_diameter_mm)
+    change = light_change(before, profile_lights(profile, added["version"]))
     chains = {}
     for user, record in sessions_using_profile(captures, profile):
         user_settings = PipelineSettings(**record["settings"])
@@ -107,7 +112,7 @@ def _recalibrate(
         fp = fingerprint(user, user_settings, site_dir=user_site)
         chains[user.name] = (submit_pipeline(str(user), user_site, user_settings, fingerprint=fp),
                              Path(user_site) / user.name / "index.html")
-    return _collect({"lights": added}, chains, started)
+    return _collect({"lights": added, "light_change": change and change.as_dict()}, chains, started)
 
 
 def _recalibrate_capture(folder: Path, site, settings, spheres, started) -> dict:
@@ -124,9 +129,11 @@ def _recalibrate_capture(folder: Path, site, settings, spheres, started) -> dict
         raise FlowsError(f"{folder} was never published: give site=")
     if not (folder / "developed").is_dir():
         tasks.develop_task(str(folder))
+    before = lp_lights(folder / "lights.lp")
     done = pipeline.run_tasks(pipeline.session_values(str(folder), str(site), settings, spheres=spheres),
                               skip=("develop",))
-    return {"lights": done["lights"], "quality": done["quality"],
+    change = light_change(before, lp_lights(done["lights"]))
+    return {"lights": done["lights"], "light_change": change and change.as_dict(), "quality": done["quality"],
             "republished": {folder.name: done["published"]["page"]},
             "seconds": round(time.perf_counter() - started, 3)}
 

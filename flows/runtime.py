@@ -56,8 +56,10 @@ __all__ = [
     "current",
     "describe_api",
     "ensure_dome_limit",
+    "has_database",
     "export_api_url",
     "is_ephemeral",
+    "shutdown",
     "start_api",
 ]
 
@@ -67,9 +69,19 @@ DEFAULT_HOME = Path(".rtiflow") / "prefect"
 #: Name of the global concurrency limit that gives one flow run at a time the dome.
 DOME_LIMIT = "dome"
 
+#: The settings that switch Prefect's telemetry off, client and server, and their values.
+TELEMETRY_OFF = {
+    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+    "DO_NOT_TRACK": "1",
+    "PREFECT_CLOUD_ENABLE_ORCHESTRATION_TELEMETRY": "false",
+    "PREFECT_TELEMETRY_ENABLE_RESOURCE_METRICS": "false",
+}
+
 #: Seconds the local server may take to start: 10-20 s is usual on a small machine; the first
 #: start with an empty home runs the database migrations and can take much longer.
 STARTUP_TIMEOUT_S = 180
+#: Seconds :func:`shutdown` waits for Prefect's log and event workers to send what they hold.
+SHUTDOWN_TIMEOUT_S = 10
 
 
 @dataclass(frozen=True)
@@ -171,9 +183,13 @@ def configure(
         home_path = Path(home if home is not None else env.get("PREFECT_HOME", DEFAULT_HOME)).absolute()
         home_path.mkdir(parents=True, exist_ok=True)  # Prefect's server does not create it
         env["PREFECT_HOME"] = str(home_path)
-        # The anonymous usage heartbeat of a local server races the flow runs for the SQLite
-        # lock and prints a traceback when it loses; rtiflow's local API has no use for it.
-        env.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+        # Telemetry off, client and server (an explicit setting of the user's wins): the
+        # anonymous usage heartbeat of a local server races the flow runs for the SQLite lock
+        # and logs an ERROR when it cannot reach the outside; the client's first-run notice
+        # and events, the Cloud orchestration telemetry and the flow runs' resource metrics
+        # have no use on a local API.
+        for name, value in TELEMETRY_OFF.items():
+            env.setdefault(name, value)
         env.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "CRITICAL")
         env.setdefault("PREFECT_LOGGING_HANDLERS_CONSOLE_LEVEL", "INFO" if verbose else "CRITICAL")
         # Prefect's internal machinery logs to its own stderr handler (e.g. a concurrency slot
@@ -192,6 +208,21 @@ def configure(
     return _RUNTIME
 
 
+def has_database(environ: Mapping[str, str] | None = None) -> bool:
+    """True when the Prefect home that :func:`configure` would choose already holds a database.
+
+    A first start in a folder runs the database migrations, the longest part of it.
+
+    Examples
+    --------
+    >>> has_database({"PREFECT_HOME": "no/such/folder"})
+    False
+    """
+    environ = os.environ if environ is None else environ
+    home = Path(environ.get("PREFECT_HOME", DEFAULT_HOME))
+    return (home / "prefect.db").is_file()
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -204,8 +235,10 @@ def _start_local_server(log_path: Path) -> str:
     port = _free_port()
     command = [sys.executable, "-m", "flows.localserver", "--parent", str(os.getpid()),
                "--port", str(port)]
-    env = {**os.environ, "PREFECT_UI_ENABLED": "0", "PREFECT__SERVER_EPHEMERAL": "1",
-           "PREFECT__SERVER_FINAL": "1"}
+    # No UI, only the services of an ephemeral server; no registration of Prefect's block
+    # types (rtiflow stores no blocks; it is a few seconds of the first start).
+    env = {"PREFECT_API_BLOCKS_REGISTER_ON_START": "false", **os.environ, "PREFECT_UI_ENABLED": "0",
+           "PREFECT__SERVER_EPHEMERAL": "1", "PREFECT__SERVER_FINAL": "1"}
     env.pop("PREFECT_API_URL", None)
     log = open(log_path, "ab")  # noqa: SIM115 - the child writes to it until it stops
     _SERVER = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
@@ -226,6 +259,31 @@ def _stop_local_server() -> None:
     except subprocess.TimeoutExpired:
         server.kill()
         server.wait()
+
+
+def shutdown() -> float:
+    """Finish Prefect's work in this process and stop rtiflow's local server; return the seconds.
+
+    Prefect's log and event workers send what they still hold to the API, then the local
+    server (if this process started one) is stopped. At exit both happen anyway; a command
+    calls this after its last flow so that the time it reports includes them. Calling it again,
+    or with no Prefect loaded, does nothing.
+
+    Examples
+    --------
+    >>> seconds = shutdown()  # nothing to finish here
+    >>> seconds < 1
+    True
+    """
+    started = time.perf_counter()
+    if "prefect" in sys.modules:
+        from prefect.events.worker import EventsWorker
+        from prefect.logging.handlers import APILogWorker
+
+        APILogWorker.drain_all(timeout=SHUTDOWN_TIMEOUT_S, at_exit=False)
+        EventsWorker.drain_all(timeout=SHUTDOWN_TIMEOUT_S, at_exit=False)
+    _stop_local_server()
+    return time.perf_counter() - started
 
 
 def _wait_for_local_server(url: str, timeout_s: float) -> None:

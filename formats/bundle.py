@@ -8,6 +8,10 @@ Examples
 --------
 >>> jpeg_count(18), sorted(TYPES["rbf"])
 (6, ['mrgb', 'mycc'])
+>>> info = BundleInfo(type="ptm", colorspace="rgb", width=1, height=1, nplanes=9, format="avif",
+...                   scale=np.ones(9), bias=np.zeros(9), lights=np.zeros((0, 3)))
+>>> plane_images(info)[:2]
+[('plane_0_0.avif', (0,)), ('plane_0_1.avif', (1,))]
 """
 
 from __future__ import annotations
@@ -32,7 +36,13 @@ __all__ = [
     "MAX_PIXEL_SIZE_MM",
     "BundleInfo",
     "Bundle",
+    "PLANE_FORMATS",
+    "CODECS",
+    "MONO_FORMATS",
+    "MAX_WEBP_SIDE",
+    "NORMALS_FILE",
     "jpeg_count",
+    "plane_images",
     "check_info",
     "check_planes",
 ]
@@ -83,6 +93,24 @@ MAX_LIGHT = 1e6
 MAX_PIXEL_SIZE_MM = 1000.0
 
 
+#: How the coefficient planes are stored, by ``info.json``'s ``format`` (the file suffix):
+#:
+#: - ``jpg``: relight's layout, three planes per RGB JPEG ``plane_J.jpg`` (channel ``p % 3`` of
+#:   ``plane_{p // 3}``), 4:4:4. The only one OpenLIME and relight read.
+#: - ``webp``, ``avif``: rtiflow's viewer only. One greyscale image per coefficient plane,
+#:   ``plane_J_C.avif`` holding channel ``C`` of relight's ``plane_J`` (so plane ``3J + C``).
+#:   Neither codec keeps three unrelated planes apart in one colour image (lossy WebP is 4:2:0
+#:   only, and Pillow's AVIF mixes R, G and B into YCbCr); a greyscale image is coded as luma
+#:   alone, exactly, and gets its own quality from the rate control.
+PLANE_FORMATS = ("jpg", "webp", "avif")
+#: The formats with one greyscale image per plane.
+MONO_FORMATS = ("webp", "avif")
+#: ``--codec`` names and the ``format`` each writes.
+CODECS = {"jpeg": "jpg", "webp": "webp", "avif": "avif"}
+#: The largest side of a WebP image (the format's 14-bit size fields).
+MAX_WEBP_SIDE = 16383
+
+
 def jpeg_count(nplanes: int) -> int:
     """Return the number of plane JPEGs for ``nplanes`` coefficient planes, ``⌈nplanes/3⌉``.
 
@@ -130,6 +158,9 @@ class BundleInfo:
         rtiflow's own keys, stored under ``"rtiflow"`` in ``info.json``.
     pixel_size_mm : float or None
         ``pixelSizeInMM``, when known.
+    format : str
+        How the planes are stored: ``"jpg"`` (relight's three planes per JPEG), ``"webp"`` or
+        ``"avif"`` (one greyscale image per plane): :data:`PLANE_FORMATS`.
     """
 
     type: str
@@ -149,11 +180,17 @@ class BundleInfo:
     colorprofile: str = "sRGB"
     extra: dict = field(default_factory=dict)
     pixel_size_mm: float | None = None
+    format: str = "jpg"
 
     @property
     def njpegs(self) -> int:
         """Get the number of plane JPEGs."""
         return jpeg_count(self.nplanes)
+
+    @property
+    def images(self) -> list[tuple[str, tuple[int, ...]]]:
+        """Get the plane image files and the coefficient planes each holds (:func:`plane_images`)."""
+        return plane_images(self)
 
     @property
     def ndim(self) -> int | None:
@@ -165,9 +202,33 @@ class BundleInfo:
         return None
 
 
+def plane_images(info: BundleInfo) -> list[tuple[str, tuple[int, ...]]]:
+    """Return each plane image's file name and the channels of :attr:`Bundle.planes` it holds.
+
+    ``jpg``: ``plane_J.jpg`` holds channels ``3J, 3J+1, 3J+2`` (padding past ``nplanes``
+    included). ``webp``/``avif``: ``plane_J_C.<format>`` holds channel ``3J + C``, one file per
+    coefficient plane (:data:`PLANE_FORMATS`).
+
+    Examples
+    --------
+    >>> info = BundleInfo(type="ptm", colorspace="lrgb", width=1, height=1, nplanes=6,
+    ...                   scale=np.ones(6), bias=np.zeros(6), lights=np.zeros((0, 3)))
+    >>> plane_images(info)
+    [('plane_0.jpg', (0, 1, 2)), ('plane_1.jpg', (3, 4, 5))]
+    """
+    if info.format in MONO_FORMATS:
+        return [(f"plane_{p // 3}_{p % 3}.{info.format}", (p,)) for p in range(int(info.nplanes))]
+    return [(f"plane_{j}.jpg", (3 * j, 3 * j + 1, 3 * j + 2)) for j in range(jpeg_count(info.nplanes))]
+
+
+#: The normals image a bundle may carry, relight-cli's name and encoding: 8-bit RGB PNG,
+#: ``⌊255·(n + 1)/2⌋`` of the unit normal in the ``.lp`` frame (x right, y up, z to the camera).
+NORMALS_FILE = "normals.png"
+
+
 @dataclass
 class Bundle:
-    """A bundle in memory: its info and the plane bytes.
+    """A bundle in memory: its info, the plane bytes and, optionally, its normals image.
 
     Attributes
     ----------
@@ -175,10 +236,13 @@ class Bundle:
     planes : ndarray of shape (H, W, 3·J), uint8
         Channel p is coefficient plane p (JPEG ``p // 3``, channel ``p % 3``); channels past
         ``nplanes`` are padding.
+    normals : ndarray of shape (H, W, 3), uint8, or None
+        The bytes of :data:`NORMALS_FILE`, when the bundle has one.
     """
 
     info: BundleInfo
     planes: np.ndarray
+    normals: np.ndarray | None = None
 
 
 def _is_integer(value) -> bool:
@@ -278,6 +342,11 @@ def check_info(info: BundleInfo, *, basis: bool = True) -> None:
     """
     if not isinstance(info.type, str) or info.type not in TYPES:
         raise ValueError(f"unknown type {info.type!r} (expected one of {', '.join(TYPES)})")
+    if not isinstance(info.format, str) or info.format not in PLANE_FORMATS:
+        raise ValueError(f"format {_show(info.format)} is not a plane format (expected one of {', '.join(PLANE_FORMATS)})")
+    if info.format == "webp" and _is_integer(info.width) and _is_integer(info.height) and \
+            max(info.width, info.height) > MAX_WEBP_SIDE:
+        raise ValueError(f"a webp bundle is at most {MAX_WEBP_SIDE} pixels a side, got {info.width}x{info.height}")
     spaces = TYPES[info.type]
     if not isinstance(info.colorspace, str) or info.colorspace not in spaces:
         raise ValueError(
@@ -357,3 +426,8 @@ def check_planes(bundle: Bundle) -> None:
     if not isinstance(planes, np.ndarray) or planes.dtype != np.uint8 or planes.shape != expected:
         got = f"{planes.dtype} {planes.shape}" if isinstance(planes, np.ndarray) else type(planes).__name__
         raise ValueError(f"planes must be uint8 of shape {expected}, got {got}")
+    normals = bundle.normals
+    if normals is not None and (not isinstance(normals, np.ndarray) or normals.dtype != np.uint8
+                                or normals.shape != (info.height, info.width, 3)):
+        got = f"{normals.dtype} {normals.shape}" if isinstance(normals, np.ndarray) else type(normals).__name__
+        raise ValueError(f"normals must be uint8 of shape {(info.height, info.width, 3)}, got {got}")

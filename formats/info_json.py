@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formats.bundle import PCA_TYPES, TYPES, BundleInfo, check_info
+from formats.bundle import PCA_TYPES, PLANE_FORMATS, TYPES, BundleInfo, check_info
 from formats.errors import BundleFormatError
 from formats.images import check_pixels
 from formats.jsonfile import read_json
@@ -67,7 +67,7 @@ def format_info(info: BundleInfo) -> str:
     "type":"ptm",
     """
     check_info(info)
-    out = ["{", f'"width": {int(info.width)}, "height": {int(info.height)},', '"format": "jpg",']
+    out = ["{", f'"width": {int(info.width)}, "height": {int(info.height)},', f'"format": "{info.format}",']
     if info.pixel_size_mm:
         out.append(f'"pixelSizeInMM": {_num(info.pixel_size_mm)},')
     out.append(f'"type":"{info.type}",')
@@ -246,6 +246,10 @@ def parse_info(data, *, folder, source=None, error: type[Exception] = BundleForm
     colorprofile = data.get("colorprofile", "sRGB")
     if not isinstance(colorprofile, str):
         raise error(f"{source}: colorprofile must be a string, got {_show(colorprofile)}")
+    plane_format = data.get("format", "jpg")
+    if not isinstance(plane_format, str) or plane_format not in PLANE_FORMATS:
+        raise error(f"{source}: format must be one of {', '.join(PLANE_FORMATS)} (the plane images' suffix), "
+                    f"got {_show(plane_format)}")
     extra = data.get("rtiflow", {})
     _check_extra(extra, source, error)
     info = BundleInfo(
@@ -266,6 +270,7 @@ def parse_info(data, *, folder, source=None, error: type[Exception] = BundleForm
         colorprofile=colorprofile,
         extra=extra,
         pixel_size_mm=_pixel_size(data, source, error),
+        format=plane_format,
     )
     if kind in PCA_TYPES:
         if kind == "bilinear" and resolution is None:

@@ -63,6 +63,12 @@ class LightFile:
         """Get the unit light directions, shape (N, 3)."""
         return self.vectors / np.linalg.norm(self.vectors, axis=1, keepdims=True)
 
+    @property
+    def holds_positions(self) -> bool:
+        """Get whether the vectors are positions rather than unit directions (a length off 1 by over 1 %)."""
+        norms = np.linalg.norm(self.vectors, axis=1)
+        return bool(len(norms)) and bool(np.any(np.abs(norms - 1.0) > 0.01))
+
     def __len__(self) -> int:
         return len(self.names)
 

@@ -76,9 +76,12 @@ class BundleSummary:
     type, colorspace : str
         As in ``info.json``.
     layout : str
-        ``"image"`` (flat ``plane_N.jpg``) or ``"deepzoom"`` (``plane_N.dzi`` pyramids).
+        ``"image"`` (flat ``plane_N.jpg``, or the ``plane_J_C`` images of WebP/AVIF planes) or
+        ``"deepzoom"`` (``plane_N.dzi`` pyramids).
     planes : list of str
-        The plane file names, ``plane_0.jpg`` … or ``plane_0.dzi`` ….
+        The plane file names, ``plane_0.jpg`` …, ``plane_0_0.avif`` … or ``plane_0.dzi`` ….
+    format : str
+        ``info.json``'s plane format: ``jpg``, ``webp`` or ``avif``.
     normals : str or None
         The normals image (``normals.jpg``, ``normals.png`` or ``normals.dzi``), when present.
     basis_inlined : bool
@@ -107,6 +110,7 @@ class BundleSummary:
     layout: str
     planes: list[str]
     normals: str | None = None
+    format: str = "jpg"
     basis_inlined: bool = False
     notes: list[str] = field(default_factory=list)
     info_bytes: bytes = b""
@@ -309,15 +313,20 @@ def check_bundle(path) -> BundleSummary:
     width, height, nplanes, njpegs = info.width, info.height, info.nplanes, info.njpegs
     files: dict[str, list[str]] = {}
     dzi = None
-    if (folder / "plane_0.jpg").is_symlink() or (folder / "plane_0.jpg").exists() or not (
-        (folder / "plane_0.dzi").exists() or (folder / "plane_0.dzi").is_symlink()
+    flat = [name for name, _ in info.images]  # plane_J.jpg, or plane_J_C.webp/.avif
+    first, first_dzi = flat[0], flat[0].rsplit(".", 1)[0] + ".dzi"
+    if (folder / first).is_symlink() or (folder / first).exists() or not (
+        (folder / first_dzi).exists() or (folder / first_dzi).is_symlink()
     ):
         layout = "image"
-        planes = [f"plane_{j}.jpg" for j in range(njpegs)]
+        planes = flat
         for name in planes:
             _check_image(folder, name, width, height, "plane image")
             files[name] = [name]
     else:
+        if info.format != "jpg":
+            raise _fail(folder / first_dzi, f"DeepZoom pyramids of {info.format} planes are not supported "
+                        "(publish the flat bundle, or encode with --codec jpeg)")
         layout = "deepzoom"
         planes = [f"plane_{j}.dzi" for j in range(njpegs)]
         for name in planes:
@@ -360,6 +369,7 @@ def check_bundle(path) -> BundleSummary:
         layout=layout,
         planes=planes,
         normals=normals,
+        format=info.format,
         basis_inlined=inlined,
         notes=notes,
         info_bytes=raw,

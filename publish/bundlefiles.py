@@ -44,8 +44,13 @@ MAGIC = {
     ".jpeg": (b"\xff\xd8\xff",),
     ".png": (b"\x89PNG\r\n\x1a\n",),
 }
-_KIND = {".jpg": "a JPEG", ".jpeg": "a JPEG", ".png": "a PNG", ".dzi": "a DeepZoom descriptor (XML)",
-         ".json": "a JSON document"}
+#: Formats identified by bytes past the start: (offset, bytes) pairs that must all match.
+MAGIC_AT = {
+    ".webp": ((0, b"RIFF"), (8, b"WEBP")),
+    ".avif": ((4, b"ftyp"), (8, b"avif")),
+}
+_KIND = {".jpg": "a JPEG", ".jpeg": "a JPEG", ".png": "a PNG", ".webp": "a WebP image", ".avif": "an AVIF image",
+         ".dzi": "a DeepZoom descriptor (XML)", ".json": "a JSON document"}
 _CHUNK = 1 << 20
 _FLAGS = os.O_RDONLY | getattr(os, "O_CLOEXEC", 0)
 
@@ -158,8 +163,9 @@ def read_file(folder, rel: str, *, what: str, limit: int | None = None) -> bytes
 def check_kind(path, head: bytes, *, what: str) -> None:
     """Raise unless ``head`` (the first bytes of ``path``) is the kind of file its suffix names.
 
-    ``.jpg``/``.jpeg`` must start as a JPEG, ``.png`` as a PNG, ``.dzi`` (XML) and ``.json``
-    with ``<`` or ``{`` after an optional byte-order mark and white space.
+    ``.jpg``/``.jpeg`` must start as a JPEG, ``.png`` as a PNG, ``.webp`` as a RIFF WebP file,
+    ``.avif`` as an ISO media file of brand ``avif``, ``.dzi`` (XML) and ``.json`` with ``<`` or
+    ``{`` after an optional byte-order mark and white space.
 
     Examples
     --------
@@ -172,6 +178,8 @@ def check_kind(path, head: bytes, *, what: str) -> None:
     suffix = Path(str(path)).suffix.lower()
     if suffix in MAGIC:
         ok = any(head.startswith(m) for m in MAGIC[suffix])
+    elif suffix in MAGIC_AT:
+        ok = all(head[at : at + len(m)] == m for at, m in MAGIC_AT[suffix])
     elif suffix in (".dzi", ".json"):
         body = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
         ok = body.lstrip(b" \t\r\n")[:1] == (b"<" if suffix == ".dzi" else b"{")

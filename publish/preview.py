@@ -172,7 +172,9 @@ def _read_reduced(summary: BundleSummary, name: str, size: tuple[int, int]) -> n
     with open_file(summary.folder, rel, what="plane image") as handle, Image.open(handle) as image:
         image.draft("RGB", (size[0], size[1]))
         image = image.convert("RGB")
-        return np.asarray(image.resize(size, Image.Resampling.BOX))
+        pixels = np.asarray(image.resize(size, Image.Resampling.BOX))
+    # A WebP or AVIF plane image is greyscale and holds one plane (formats.bundle.plane_images).
+    return pixels if summary.format == "jpg" else pixels[..., :1]
 
 
 def render_preview(summary: BundleSummary, light=THUMBNAIL_LIGHT, *, max_side: int = 320) -> np.ndarray:

@@ -68,7 +68,7 @@ from publish.assets import copy_viewer
 from formats.info_json import bundle_folder
 from publish.bundle import BundleSummary, check_bundle
 from publish.bundlefiles import check_kind, copy_file, open_file
-from publish.errors import SiteError
+from publish.errors import BundleCheckError, SiteError
 from publish.manifest import write_manifest
 from publish.metadata import normalise_metadata, text_problem
 from publish.preview import render_preview
@@ -407,7 +407,11 @@ def publish_bundle(
     if title is not None:
         meta = {"title": title.strip(), **{k: v for k, v in meta.items() if k != "title"}}
     meta.setdefault("title", object_id)
-    tile = summary.layout == "deepzoom" or (tiles if tiles is not None else max(summary.width, summary.height) > TILE_THRESHOLD)
+    if summary.format != "jpg" and tiles:
+        raise BundleCheckError(f"{summary.folder}: its planes are {summary.format} images, which are published flat "
+                               "only (encode with --codec jpeg for DeepZoom tiles)")
+    automatic = summary.format == "jpg" and max(summary.width, summary.height) > TILE_THRESHOLD
+    tile = summary.layout == "deepzoom" or (tiles if tiles is not None else automatic)
     notes = list(summary.notes)
     if not tile and max(summary.width, summary.height) > 8192:
         notes.append("planes wider than 8192 px exceed many GPUs' texture limit; publish with tiles")

@@ -89,7 +89,12 @@ def list_objects(site_dir) -> list[dict]:
     return out
 
 
-def _card(obj: dict) -> str:
+#: Cards whose thumbnail loads with the page, not lazily: what the first screen shows. A lazy
+#: image loads after the page's load event, so a first load (or a screenshot) could show it blank.
+EAGER_THUMBNAILS = 12
+
+
+def _card(obj: dict, *, eager: bool = True) -> str:
     esc = html.escape
     href = urllib.parse.quote(obj["id"]) + "/"
     meta = obj["metadata"]
@@ -100,7 +105,8 @@ def _card(obj: dict) -> str:
         if isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) for v in size):
             dims = f' width="{size[0]}" height="{size[1]}"'
         src = href + urllib.parse.quote(obj["thumbnail"])
-        image = f'<img src="{esc(src)}" alt=""{dims} loading="lazy">'
+        loading = "eager" if eager else "lazy"
+        image = f'<img src="{esc(src)}" alt=""{dims} loading="{loading}" decoding="async">'
     else:
         image = ""
     detail_html = f'<span class="meta">{esc(detail)}</span>' if detail else ""
@@ -121,7 +127,7 @@ def render_site_index(objects: list[dict], *, title: str = "Relightable images")
     """
     esc = html.escape
     count = len(objects)
-    cards = "\n".join(_card(o) for o in objects)
+    cards = "\n".join(_card(o, eager=i < EAGER_THUMBNAILS) for i, o in enumerate(objects))
     body = f'<ul class="objects">\n{cards}\n</ul>' if objects else '<p class="empty">Nothing is published yet.</p>'
     return (
         "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"

@@ -7,6 +7,7 @@ Examples
 >>> _ = parser.add_argument("--quality", type=int, default=90, help="JPEG quality")
 >>> _ = parser.add_argument("--name", help="a name (default: the folder's)")
 >>> _ = parser.add_argument("--dry-run", action="store_true", help="only say what would happen")
+>>> _ = parser.add_argument("--faults", default="", help="simulated faults")
 >>> help_text = parser.format_help()
 >>> "(default: 90)" in help_text, help_text.count("default")
 (True, 2)
@@ -18,13 +19,14 @@ import re
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows an option's default where it says something: not for flags (False), options
-    without a default (None, empty lists), or help texts that already name their default."""
+    without a default (None, empty strings and lists), or help texts that already name their
+    default. A default is shown as its value (a path as the path, not ``PosixPath('...')``)."""
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if "default" in text or action.default in (None, False, [], ()) or action.default is argparse.SUPPRESS:
+        if "default" in text or action.default in (None, False, "", [], ()) or action.default is argparse.SUPPRESS:
             return text
-        return super()._get_help_string(action)
+        return f"{text} (default: {action.default})" if text else f"default: {action.default}"
 
 
 def integer(text: str) -> int:

@@ -1,8 +1,10 @@
 """``rtiflow batch``: publish every finished capture that is new or changed, once or on a schedule.
 
 One pass of :func:`flows.batch.process_pending` over ``CAPTURES`` into ``SITE_DIR``; a second
-pass over the same folder does nothing. ``--serve --cron "0 2 * * *"`` keeps running and serves
-the pass as a Prefect deployment on that schedule. Schedules need a running Prefect server:
+pass over the same folder does nothing. The last line gives the command's wall time, Prefect's
+start-up and shutdown included, and how much of it each took (:func:`timing`).
+``--serve --cron "0 2 * * *"`` keeps running and serves the pass as a Prefect deployment on
+that schedule. Schedules need a running Prefect server:
 
     prefect server start                       # UI and API on http://127.0.0.1:4200
     rtiflow batch CAPTURES SITE --serve --cron "0 2 * * *" --api-url http://127.0.0.1:4200/api
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 from flows.commands import HelpFormatter
@@ -34,7 +37,6 @@ from flows.launch import (
     settings_from,
     start_prefect,
 )
-from formats.overlap import check_outside_inputs
 
 DEPLOYMENT = "nightly"
 NO_SERVER = (
@@ -58,8 +60,8 @@ def register(subparsers) -> None:
     add_settings_options(parser)
     parser.add_argument("--serve", action="store_true",
                         help="keep running and serve the pass on --cron (needs a Prefect server)")
-    parser.add_argument("--cron", default="0 2 * * *", help="schedule of --serve (cron syntax)")
-    parser.add_argument("--name", default=DEPLOYMENT, help="deployment name of --serve")
+    parser.add_argument("--cron", default="0 2 * * *", metavar="CRON", help="schedule of --serve (cron syntax)")
+    parser.add_argument("--name", default=DEPLOYMENT, metavar="NAME", help="deployment name of --serve")
     add_prefect_options(parser)
     parser.set_defaults(func=run)
 
@@ -82,22 +84,25 @@ def check_cron(text: str) -> str:
 
 def run(args) -> int:
     """Run one pass, or serve it on a schedule; return the exit code (1: some captures failed)."""
+    started = time.perf_counter()
     settings = settings_from(args)
     choice = runner_choice(args)
     if not Path(args.captures).is_dir():
         raise InputFolderError(f"captures folder {args.captures} does not exist")
+    from formats.overlap import check_outside_inputs
+
     check_outside_inputs(args.site, [args.captures], what="site")
     if args.serve and not (args.api_url or os.environ.get("PREFECT_API_URL")):
         raise OptionError("--serve", NO_SERVER)
-    start_prefect(args)
+    _, startup = start_prefect(args)
     if args.serve:
         check_cron(args.cron)
         return _serve(args, settings, choice)
-    return _one_pass(args, settings, choice)
+    return _one_pass(args, settings, choice, started, startup)
 
 
-def _one_pass(args, settings, choice) -> int:
-    from flows import tasks
+def _one_pass(args, settings, choice, started: float, startup: float) -> int:
+    from flows import runtime, tasks
     from flows.bars import StepBars
     from flows.batch import process_pending
     from flows.dask import make_task_runner
@@ -108,10 +113,13 @@ def _one_pass(args, settings, choice) -> int:
         try:
             report = flow(args.captures, args.site, settings)
         except BatchError as exc:
+            runtime.shutdown()
             say("batch", f"error: {exc}")
             return 1
         finally:
             tasks.set_progress_sink(old)
+    teardown = runtime.shutdown()
+    took = timing(time.perf_counter() - started, startup, report["seconds"], teardown)
     for name, page in report["processed"].items():
         print(f"published  {name}  {page}")
     for name in report["up_to_date"]:
@@ -119,8 +127,23 @@ def _one_pass(args, settings, choice) -> int:
     for name, reason in report["skipped"].items():
         print(f"skipped    {name}  ({reason.removeprefix('skipped: ')})")
     print(f"{len(report['processed'])} published, {len(report['up_to_date'])} up to date, "
-          f"{len(report['skipped'])} skipped in {report['seconds']:.1f} s")
+          f"{len(report['skipped'])} skipped {took}")
     return 0
+
+
+def timing(total: float, startup: float, run: float, teardown: float) -> str:
+    """The wall time of a command, start to finish, and where it went.
+
+    ``total`` runs from the command's start to after Prefect's shutdown; the rest of it
+    (parsing, checks, imports) is not named.
+
+    Examples
+    --------
+    >>> timing(166.2, 95.0, 57.9, 11.8)
+    'in 166.2 s (Prefect start-up 95.0 s, the pass 57.9 s, Prefect shutdown 11.8 s)'
+    """
+    return (f"in {total:.1f} s (Prefect start-up {startup:.1f} s, the pass {run:.1f} s, "
+            f"Prefect shutdown {teardown:.1f} s)")
 
 
 def _serve(args, settings, choice) -> int:

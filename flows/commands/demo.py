@@ -14,32 +14,44 @@ Examples
 >>> parser = argparse.ArgumentParser(prog="rtiflow")
 >>> register(parser.add_subparsers(dest="command"))
 >>> args = parser.parse_args(["demo", "--leds", "16", "--size", "320x240"])
->>> args.leds, args.size, args.site
-(16, '320x240', 'rtiflow-demo/site')
+>>> args.leds, args.size, str(site_folder(args)), str(captures_folder(args))
+(16, '320x240', 'rtiflow-demo/site', 'rtiflow-demo/captures')
+>>> str(site_folder(parser.parse_args(["demo", "--out", "/tmp/try"])))
+'/tmp/try/site'
+>>> disk_estimate(48, "640x480")  # bytes: the DNGs twice, the developed PNGs, the bundle and site
+138000000
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
+import sys
 import time
 from pathlib import Path
 
-from encode.options import METHODS, EncodeOptions
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, defaults
 from flows.errors import OptionError
 from flows.launch import (
+    add_method_options,
     add_prefect_options,
     ask_on_terminal,
     begin_prefect,
+    check_api_url,
     runner_choice,
     start_prefect,
     validation_error,
 )
-from formats.durable import write_text
-from formats.overlap import check_outside_inputs
 
 DEFAULT_ROOT = Path("rtiflow-demo")
+
+#: Bytes the demo writes per pixel and LED, measured: the DNG in the camera's hot folder and in
+#: ``raw/`` (2 + 2), the 16-bit PNG and its preview in ``developed/`` (about 5); per pixel once:
+#: the contact sheet, the bundle and the site (about 15); and the viewer's files.
+BYTES_PER_PIXEL_LED = 9
+BYTES_PER_PIXEL = 15
+BYTES_FIXED = 200_000
 
 #: The fields of :class:`CaptureSpec` and :class:`PipelineSettings` that the demo's options set.
 #: ``ycc_planes`` is the encoder's split of ``--planes`` for ``ycc`` (checked under that name).
@@ -56,20 +68,18 @@ def register(subparsers) -> None:
         "encode, evaluate and publish it, with Prefect's embedded local API; print a summary.",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("--leds", type=int, default=48, help="LEDs of the simulated dome")
-    parser.add_argument("--size", default="1024x768", metavar="WxH", help="image size")
-    parser.add_argument("--site", default=str(DEFAULT_ROOT / "site"), metavar="SITE_DIR",
-                        help="site folder to publish into")
-    parser.add_argument("--captures", default=str(DEFAULT_ROOT / "captures"), metavar="DIR",
-                        help="folder of the session folders")
-    parser.add_argument("--session-id", help="session folder name (default: demo-<time>); an "
+    parser.add_argument("--leds", type=int, default=defaults.LEDS, metavar="N", help="LEDs of the simulated dome")
+    parser.add_argument("--size", default=defaults.SIZE, metavar="WxH", help="simulated camera: frame size")
+    parser.add_argument("--out", type=Path, default=DEFAULT_ROOT, metavar="DIR",
+                        help="folder for the demo's captures/ and site/ (about 140 MB at the defaults)")
+    parser.add_argument("--site", metavar="SITE_DIR", help="site folder to publish into (default: OUT/site)")
+    parser.add_argument("--captures", metavar="DIR", help="folder of the session folders (default: OUT/captures)")
+    parser.add_argument("--session-id", metavar="ID", help="session folder name (default: demo-<time>); an "
                         "existing one is resumed")
-    parser.add_argument("--method", default=EncodeOptions.method, choices=METHODS,
-                        help="encoder (default: the one that measures best per byte)")
-    parser.add_argument("--planes", type=int, help="coefficient planes (default: the method's)")
-    parser.add_argument("--holdout", type=int, default=8,
-                        help="hold every k-th light out of the fit to measure unseen lights (0: none)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated scene and noise")
+    add_method_options(parser)
+    parser.add_argument("--holdout", type=int, default=8, metavar="K",
+                        help="hold every K-th light out of the fit, to measure unseen lights (0: none)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the simulated scene and noise")
     parser.add_argument("--faults", default="", metavar="KIND,...",
                         help="simulated faults (drop-reply, garbage, reset, unplug, missed-shot, ...)")
     parser.add_argument("--interactive", action="store_true",
@@ -79,6 +89,42 @@ def register(subparsers) -> None:
     parser.add_argument("--json", metavar="PATH", help="also write the summary as JSON")
     add_prefect_options(parser)
     parser.set_defaults(func=run)
+
+
+def site_folder(args) -> Path:
+    """The site folder: ``--site``, else ``OUT/site``."""
+    return Path(args.site) if args.site else args.out / "site"
+
+
+def captures_folder(args) -> Path:
+    """The folder of the session folders: ``--captures``, else ``OUT/captures``."""
+    return Path(args.captures) if args.captures else args.out / "captures"
+
+
+def disk_estimate(leds: int, size: str) -> int | None:
+    """About how many bytes a demo of ``leds`` frames of ``size`` (``WxH``) writes (None: no size).
+
+    Rounded to a million; the measured figures are :data:`BYTES_PER_PIXEL_LED`,
+    :data:`BYTES_PER_PIXEL` and :data:`BYTES_FIXED`.
+    """
+    match = re.fullmatch(r"\s*(\d{1,6})\s*[xX]\s*(\d{1,6})\s*", size)
+    if match is None or leds <= 0:
+        return None
+    pixels = int(match.group(1)) * int(match.group(2))
+    return max(1, round((pixels * (BYTES_PER_PIXEL_LED * leds + BYTES_PER_PIXEL) + BYTES_FIXED) / 1e6)) * 1_000_000
+
+
+def _where_line(args) -> str | None:
+    """The line that says, before anything starts, where the demo writes and about how much."""
+    estimate = disk_estimate(args.leds, args.size)
+    if estimate is None:
+        return None
+    site, captures = site_folder(args), captures_folder(args)
+    if site.parent == captures.parent:
+        where = f"{site.parent}/ ({captures.name}/, {site.name}/)"
+    else:
+        where = f"{captures}/ and {site}/"
+    return f"rtiflow demo: writing about {estimate / 1e6:.0f} MB into {where}; --out DIR chooses the folder"
 
 
 def _inputs(args):
@@ -113,9 +159,16 @@ def _inputs(args):
 def run(args) -> int:
     """Run the demo; return the exit code."""
     started = time.perf_counter()
+    from formats.overlap import check_outside_inputs
+
     spec, settings = _inputs(args)
+    args.site, args.captures = str(site_folder(args)), str(captures_folder(args))
     check_outside_inputs(args.site, [args.captures], what="site")
     choice = runner_choice(args)
+    check_api_url(args.api_url)
+    where = _where_line(args)  # once the options are known to be good, before anything starts
+    if where:
+        print(where, file=sys.stderr, flush=True)
     booting = None if args.no_prefect else begin_prefect(args)
     from flows.bars import StepBars
     from flows.settings import new_session_id
@@ -133,6 +186,9 @@ def run(args) -> int:
             run_s = time.perf_counter() - begun
     else:
         summary, startup, api, run_s = _run_flow(args, spec, settings, choice, session_id, booting)
+        from flows import runtime
+
+        runtime.shutdown()  # before the summary, so that its total includes Prefect's shutdown
     total = time.perf_counter() - started
     from flows.summary import format_summary
 
@@ -140,6 +196,8 @@ def run(args) -> int:
     if args.json:
         document = {"mode": "library" if args.no_prefect else "prefect", "total_s": total,
                     "run_s": run_s, "prefect_startup_s": startup, "api": api, "summary": summary}
+        from formats.durable import write_text
+
         write_text(args.json, json.dumps(document, indent=2) + "\n")
     return 0
 

@@ -26,10 +26,8 @@ import math
 import sys
 from pathlib import Path
 
-from dome.develop import MAX_WB, develop_session
 from flows.commands import HelpFormatter
 from flows.errors import OptionError
-from flows.progress import progress_bar
 
 
 def parse_wb(text: str | None) -> list[float] | None:
@@ -49,6 +47,8 @@ def parse_wb(text: str | None) -> list[float] | None:
     """
     if text is None:
         return None
+    from dome.develop import MAX_WB
+
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
@@ -71,14 +71,15 @@ def register(subparsers) -> argparse.ArgumentParser:
         description="Develop raw/led-NNN.* into developed/led-NNN.png: linear 16-bit, one white "
         "balance for the stack, dark frame subtracted, optional flat field.",
         formatter_class=HelpFormatter)
-    parser.add_argument("session", type=Path, metavar="SESSION_DIR")
-    parser.add_argument("--workers", type=int, default=2, help="frames developed at once")
+    parser.add_argument("session", type=Path, metavar="SESSION_DIR", help="session folder with raw/")
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="frames developed at once")
     parser.add_argument("--wb", metavar="R,G,B[,G2]", help="white balance (default: first frame's)")
     parser.add_argument("--flat", type=Path, metavar="WHITE_SESSION", help="white-target session")
     parser.add_argument("--no-dark", action="store_true", help="do not subtract raw/dark.*")
-    parser.add_argument("--format", choices=("png", "tiff"), default="png")
-    parser.add_argument("--color", choices=("raw", "srgb"), default="raw",
-                        help="linear camera colours, or linear sRGB primaries")
+    parser.add_argument("--format", choices=("png", "tiff"), default="png", metavar="FORMAT",
+                        help="file format of the developed frames: png or tiff (both 16-bit linear)")
+    parser.add_argument("--color", choices=("raw", "srgb"), default="raw", metavar="COLOR",
+                        help="raw (linear camera colours) or srgb (linear sRGB primaries)")
     parser.add_argument("--no-previews", action="store_true", help="skip developed/previews/")
     parser.set_defaults(func=run)
     return parser
@@ -86,6 +87,9 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rtiflow develop``."""
+    from dome.develop import develop_session
+    from flows.progress import progress_bar
+
     if not 1 <= args.workers <= MAX_WORKERS:
         raise OptionError("--workers", f"must be in 1..{MAX_WORKERS}, got {args.workers}")
     wb = parse_wb(args.wb)

@@ -25,16 +25,7 @@ import re
 import sys
 from pathlib import Path
 
-from formats.lp import horizon_warning, read_lp
-from formats.overlap import check_outside_inputs
-from encode.bundle import read_info
-from encode.encoder import encode_folder_to
-from encode.errors import InputError, OptionError
-from encode.images import match_images
-from encode.options import COLORPROFILES, DEFAULT_PLANES, METHODS, SPACES, EncodeOptions, format_sample_budget
-from flows.commands import HelpFormatter
-from flows.inputs import find_lp
-from flows.progress import progress_bar
+from flows.commands import HelpFormatter, defaults
 
 #: :class:`EncodeOptions` fields and the flags that set them, for error messages.
 FLAGS = {
@@ -44,6 +35,10 @@ FLAGS = {
     "quality": "--quality",
     "target_kb": "--target-kb",
     "target_psnr": "--target-psnr",
+    "codec": "--codec",
+    "normals": "--normals",
+    "light_model": "--light-model",
+    "pixel_size_mm": "--pixel-size-mm",
     "sigma": "--sigma",
     "regularisation": "--regularisation",
     "resolution": "--resolution",
@@ -66,36 +61,58 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument("input", type=Path, metavar="INPUT_DIR", help="folder of images plus one .lp file")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT_DIR", help="bundle folder to create")
-    parser.add_argument("--method", default=EncodeOptions.method, choices=METHODS,
-                        help="encoding (default: the one that measures best per byte)")
-    parser.add_argument("--planes", type=int, metavar="N", help=f"coefficient planes (defaults: {DEFAULT_PLANES})")
-    parser.add_argument("--ycc-planes", metavar="NY,NC", help="ycc: luma and chroma planes (default N/3,N/3)")
+    parser.add_argument("--method", default=defaults.METHOD, choices=defaults.METHODS, metavar="METHOD",
+                        help=f"encoding: {', '.join(defaults.METHODS)} (default: {defaults.METHOD}, the one "
+                        "that measures best per byte)")
+    parser.add_argument("--planes", type=int, metavar="N",
+                        help=f"coefficient planes (default: {defaults.plane_defaults()})")
+    parser.add_argument("--ycc-planes", metavar="NY,NC", help="ycc: luma and chroma planes (default: N/3,N/3)")
     size = parser.add_mutually_exclusive_group()
-    size.add_argument("--quality", type=int, default=EncodeOptions.quality, metavar="Q",
-                      help="JPEG quality of every plane image, 1-100 (default: one quality per plane image, "
-                           "chosen so that the JPEGs cost at most 0.1 dB)")
+    size.add_argument("--quality", type=int, metavar="Q",
+                      help="quality of every plane image, 1-100 on the codec's scale (default: one per plane "
+                           "image, chosen so that the plane images cost at most 0.1 dB)")
     size.add_argument("--target-kb", type=float, metavar="KB",
                       help="bundle size in kilobytes: the best rendering that fits")
     size.add_argument("--target-psnr", type=float, metavar="DB",
                       help="held-out PSNR (as cross-validation predicts it) with the fewest bytes")
+    parser.add_argument("--codec", default=defaults.CODEC, choices=defaults.CODECS, metavar="CODEC",
+                        help="plane images: jpeg (relight's layout, read by OpenLIME and relight), or avif / "
+                        "webp, one greyscale image per plane for rtiflow's viewer only: avif needs a quarter "
+                        "fewer bytes than jpeg for the same rendering but encodes about 10 times slower, webp "
+                        "up to a fifth more (default: %(default)s)")
+    parser.add_argument("--light-model", default="auto", choices=("auto", "directional", "near"), metavar="MODEL",
+                        help="directional: one light direction per image; near: the .lp holds LED positions in "
+                        "mm and each pixel is corrected for its own light directions and the 1/d² falloff "
+                        "before the fit (needs --pixel-size-mm or --image-width-mm); auto: near when the .lp "
+                        "holds positions and the pixel size is given (default: %(default)s)")
+    size_of = parser.add_mutually_exclusive_group()
+    size_of.add_argument("--pixel-size-mm", type=float, metavar="MM", help="size of one pixel on the object plane")
+    size_of.add_argument("--image-width-mm", type=float, metavar="MM",
+                         help="width of the imaged area on the object plane (the pixel size is this / image width)")
+    parser.add_argument("--normals", action="store_true",
+                        help="also compute surface normals by photometric stereo (robust to shadows and "
+                        "highlights) and add them to the bundle as normals.png, for the viewer's normals, "
+                        "specular and relief modes")
     parser.add_argument("--sigma", type=float, metavar="S",
                         help="rbf kernel width; for bilinear, relight's Gaussian prior of this width instead of "
                              "the default, a kriging prior cross-validated on the lights")
     parser.add_argument("--regularisation", type=float, metavar="K",
                         help="bilinear Tikhonov weight, or ptm/lptm/hsh ridge weight (0: plain least "
                         "squares); default: cross-validated")
-    parser.add_argument("--resolution", type=int, default=EncodeOptions.resolution, metavar="R",
+    parser.add_argument("--resolution", type=int, default=defaults.RESOLUTION, metavar="R",
                         help="bilinear grid side")
     parser.add_argument("--holdout", type=int, metavar="K", help="leave every K-th light out of the fit")
-    parser.add_argument("--sample-budget", default=format_sample_budget(EncodeOptions.sample_budget), metavar="MB",
+    parser.add_argument("--sample-budget", default=defaults.SAMPLE_BUDGET, metavar="MB",
                         help="pixel sample for the fit: megabytes, or pixels with a 'px' suffix")
-    parser.add_argument("--workers", type=int, default=EncodeOptions.workers, metavar="N",
+    parser.add_argument("--workers", type=int, default=defaults.ENCODE_WORKERS, metavar="N",
                         help="threads for decoding and projecting")
     parser.add_argument("--lp", type=Path, metavar="FILE", help="the light file (default: the one .lp in INPUT_DIR)")
-    parser.add_argument("--input-space", choices=SPACES, default=EncodeOptions.space,
-                        help="how the images are encoded (auto: 8-bit sRGB, 16-bit/float linear)")
-    parser.add_argument("--colorprofile", choices=COLORPROFILES, default=EncodeOptions.colorprofile,
-                        help="space of the planes: sRGB display values or linear RGB")
+    parser.add_argument("--input-space", choices=defaults.SPACES, default=defaults.SPACE, metavar="SPACE",
+                        help=f"how the images are encoded: {', '.join(defaults.SPACES)} (auto: 8-bit sRGB, "
+                        "16-bit/float linear)")
+    parser.add_argument("--colorprofile", choices=defaults.COLORPROFILES, default=defaults.COLORPROFILE,
+                        metavar="PROFILE",
+                        help="space of the planes: sRGB display values or linear RGB (RGB)")
     parser.add_argument("--overwrite", action="store_true", help="replace OUT_DIR if it exists")
     parser.set_defaults(func=run)
     return parser
@@ -113,12 +130,16 @@ def parse_ycc_planes(text: str | None) -> tuple[int, int] | None:
         return None
     match = re.fullmatch(r"\s*(\d+)\s*,\s*(\d+)\s*", text)
     if match is None:
+        from encode.errors import OptionError
+
         raise OptionError("ycc_planes", f"ycc_planes: expected NY,NC (two integers), got {text!r}")
     return int(match.group(1)), int(match.group(2))
 
 
-def options_from(args: argparse.Namespace) -> EncodeOptions:
-    """The :class:`EncodeOptions` the parsed ``args`` ask for (OptionError when one is wrong)."""
+def options_from(args: argparse.Namespace):
+    """The :class:`encode.options.EncodeOptions` the parsed ``args`` ask for (OptionError when one is wrong)."""
+    from encode.options import EncodeOptions
+
     return EncodeOptions(
         method=args.method,
         planes=args.planes,
@@ -126,6 +147,9 @@ def options_from(args: argparse.Namespace) -> EncodeOptions:
         quality=args.quality,
         target_kb=args.target_kb,
         target_psnr=args.target_psnr,
+        codec=args.codec,
+        normals=args.normals,
+        pixel_size_mm=args.pixel_size_mm,
         sigma=args.sigma,
         regularisation=args.regularisation,
         resolution=args.resolution,
@@ -137,32 +161,77 @@ def options_from(args: argparse.Namespace) -> EncodeOptions:
     )
 
 
+def light_model(args, options, light_file, matched, lp_path):
+    """The options with the light model decided, the lights to encode with, and a note (or None).
+
+    ``auto`` is ``near`` when the ``.lp`` holds LED positions and the pixel size is known
+    (``--pixel-size-mm``, or ``--image-width-mm`` over the image width); otherwise the lights
+    are directions (positions then count as the directions from the image centre).
+    """
+    import dataclasses
+
+    from encode.errors import OptionError
+    from formats.images import read_header
+
+    size = options.pixel_size_mm
+    if args.image_width_mm is not None:
+        if not args.image_width_mm > 0:
+            raise OptionError("pixel_size_mm", f"pixel_size_mm: --image-width-mm must be a positive number of mm, "
+                              f"got {args.image_width_mm}")
+        header = read_header(matched.paths[0])
+        size = args.image_width_mm / header.width
+    positions = light_file.holds_positions
+    model = args.light_model
+    if model == "near" and not positions:
+        raise OptionError("light_model", f"light_model near: {lp_path} holds unit directions, not LED positions in mm")
+    if model == "auto":
+        model = "near" if positions and size is not None else "directional"
+    note = None
+    if positions and model == "directional":
+        note = (f"{lp_path.name} holds LED positions: encoded as the directions from the image centre"
+                + ("" if args.light_model == "directional" else
+                   "; give --image-width-mm or --pixel-size-mm to correct every pixel for near lights"))
+    options = dataclasses.replace(options, light_model=model, pixel_size_mm=size)
+    return options, (light_file.vectors if model == "near" else matched.lights), note
+
+
 def run(args) -> int:
     """Encode ``args.input`` into ``args.output``; return the exit code."""
+    from encode.bundle import read_info
+    from encode.encoder import encode_folder_to
+    from encode.errors import InputError, OptionError
+    from flows.inputs import lit_stack
+    from flows.progress import progress_bar
+    from formats.overlap import check_outside_inputs
+
     say = lambda kind, text: print(f"rtiflow encode: {kind}: {text}", file=sys.stderr)  # noqa: E731
     try:
         options = options_from(args)
     except OptionError as exc:
-        say("error", exc.renamed(FLAGS[exc.option]) if exc.option in FLAGS else str(exc))
+        if exc.option == "ycc_planes" and args.ycc_planes is None and args.planes is not None:
+            say("error", f"--planes: {defaults.ycc_split_problem(args.planes)}")  # the split was ours
+        else:
+            say("error", exc.renamed(FLAGS[exc.option]) if exc.option in FLAGS else str(exc))
         return 2
     out = args.output
     if out.exists() and not args.overwrite:
         raise InputError(f"{out}: output folder already exists (use --overwrite to replace it)")
-    lp_path = args.lp if args.lp is not None else find_lp(args.input)
-    if not args.input.is_dir():
-        raise InputError(f"{args.input}: input folder not found")
-    if not lp_path.is_file():
-        raise InputError(f"{lp_path}: light file not found")
-    light_file = read_lp(lp_path)
-    below = horizon_warning(light_file, source=str(lp_path))
-    matched = match_images(args.input, light_file.names, light_file.vectors, source=lp_path.name)
+    lit = lit_stack(args.input, args.lp)
+    lp_path, light_file, matched, below = lit.lp_path, lit.light_file, lit.matched, lit.below
     check_outside_inputs(out, [args.input, lp_path, *matched.paths], replacing=args.overwrite)
     if matched.note:
         say("note", matched.note)
+    try:
+        options, lights, note = light_model(args, options, light_file, matched, lp_path)
+    except OptionError as exc:
+        say("error", exc.renamed(FLAGS[exc.option]) if exc.option in FLAGS else str(exc))
+        return 2
+    if note:
+        say("note", note)
     for warning in [*([below] if below else []), *options.warnings]:
         say("warning", warning)
     with progress_bar(f"encoding {args.method}") as report:
-        written = encode_folder_to(out, matched.paths, matched.lights, options, overwrite=args.overwrite,
+        written = encode_folder_to(out, matched.paths, lights, options, overwrite=args.overwrite,
                                    progress=report)
     info = read_info(written)
     held = (info.extra.get("holdout") or {}).get("indices", [])
@@ -173,6 +242,13 @@ def run(args) -> int:
         f"{len(info.lights)} lights{extra}{sigma}"
     )
     print(f"  {rate_summary(written, info)}")
+    near = info.extra.get("light_model")
+    if near:
+        print(f"  near lights: every pixel corrected for its own light directions and the 1/d² falloff "
+              f"({len(near['positions_mm'])} LED positions, {near['pixel_size_mm']:g} mm per pixel); "
+              "the bundle holds the directions from the image centre")
+    if info.extra.get("normals"):
+        print(f"  normals: {info.extra['normals']['file']} ({info.extra['normals']['method']} photometric stereo)")
     return 0
 
 
@@ -191,4 +267,5 @@ def rate_summary(folder: Path, info) -> str:
                   f"{info.nplanes} planes (fewer --planes go lower)")
     if "best_psnr" in figures:
         guess += "; the target is out of reach: this is the best the fit predicts (more --planes, or another --method)"
-    return f"JPEG qualities {','.join(map(str, qualities))} ({how}); {kb:.0f} KB{guess}"
+    codec = {"jpg": "JPEG", "webp": "WebP", "avif": "AVIF"}.get(info.format, info.format)
+    return f"{codec} qualities {','.join(map(str, qualities))} ({how}); {kb:.0f} KB{guess}"

@@ -21,18 +21,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from encode.bundle import read_bundle
-from encode.evaluation import choose_holdout, evaluate_folder, worst_error_map
-from encode.images import check_images, match_images
-from encode.render import RBF_KERNELS
-from encode.report import quality_table, write_quality_json, write_report
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, defaults
 from flows.errors import OptionError
-from flows.inputs import find_lp
-from flows.outputs import check_output_folder
-from flows.progress import progress_bar
-from formats.lp import horizon_warning, read_lp
-from formats.overlap import OverlapError, check_outside_inputs, same_path
 
 __all__ = ["register", "run"]
 
@@ -47,16 +37,17 @@ def register(subparsers) -> argparse.ArgumentParser:
         "quality.png.",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("bundle", type=Path, help="bundle folder (info.json + plane_N.jpg)")
-    parser.add_argument("input_dir", type=Path, help="folder of images plus one .lp file")
+    parser.add_argument("bundle", type=Path, metavar="BUNDLE_DIR", help="bundle folder (info.json + plane_N.jpg)")
+    parser.add_argument("input_dir", type=Path, metavar="INPUT_DIR", help="folder of images plus one .lp file")
     parser.add_argument("--holdout", type=int, default=None, metavar="K",
                         help="every K-th light was held out of the fit (used when the bundle records none)")
     parser.add_argument("-o", "--output", type=Path, default=Path("."), metavar="REPORT_DIR",
                         help="folder for quality.json and quality.png")
     parser.add_argument("--lp", type=Path, metavar="FILE",
                         help="the light file (default: the one .lp in INPUT_DIR)")
-    parser.add_argument("--kernel", choices=RBF_KERNELS, default="sigma",
-                        help="RBF interpolation: relight's Gaussian with the bundle's sigma, or OpenLIME's adaptive one")
+    parser.add_argument("--kernel", choices=defaults.RBF_KERNELS, default="sigma", metavar="KERNEL",
+                        help="RBF interpolation: sigma (relight's Gaussian with the bundle's sigma) or "
+                        "adaptive (OpenLIME's)")
     parser.set_defaults(func=run)
     return parser
 
@@ -67,6 +58,8 @@ def _check_report_folder(out: Path, args, lp_path: Path, paths) -> None:
     quality.png in the image folder would become a frame without a light for the next command;
     quality.json in the bundle would be published with it.
     """
+    from formats.overlap import OverlapError, check_outside_inputs, same_path
+
     for folder in (args.input_dir, args.bundle):
         if same_path(out, folder):
             raise OverlapError(f"{out}: the report folder is the input {folder}: choose another (-o)")
@@ -79,6 +72,15 @@ def run(args) -> int:
     """Evaluate ``args.bundle`` against ``args.input_dir``; write the report into ``args.output``."""
     if args.holdout is not None and args.holdout < 2:
         raise OptionError("--holdout", f"must be an integer >= 2, got {args.holdout}")
+    from encode.bundle import read_bundle
+    from encode.evaluation import choose_holdout, evaluate_folder, worst_error_map
+    from encode.images import check_images, match_images
+    from encode.report import quality_table, write_quality_json, write_report
+    from flows.inputs import find_lp
+    from flows.outputs import check_output_folder
+    from flows.progress import progress_bar
+    from formats.lp import horizon_warning, read_lp
+
     bundle = read_bundle(args.bundle)
     lp_path = args.lp if args.lp is not None else find_lp(args.input_dir)
     light_file = read_lp(lp_path)

@@ -21,11 +21,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from flows.commands import HelpFormatter, integer
+from flows.commands import HelpFormatter, defaults, integer
 from flows.errors import OptionError
-from flows.progress import progress_bar
-from publish.metadata import MAX_TITLE_CHARS, read_metadata, text_problem
-from publish.site import MAX_KEEP, check_separate, publish_bundle, validate_object_id
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -41,21 +38,25 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("site", type=Path, metavar="SITE_DIR", help="site folder (created if needed)")
     parser.add_argument("--id", dest="object_id", required=True, metavar="OBJECT_ID",
                         help="folder name of the object in the site (letters, digits, . _ -)")
-    parser.add_argument("--title", default=None,
-                        help=f"title shown by the viewer and the index, at most {MAX_TITLE_CHARS} characters "
+    parser.add_argument("--title", default=None, metavar="TITLE",
+                        help=f"title shown by the viewer and the index, at most {defaults.MAX_TITLE_CHARS} characters "
                         "(default: the metadata's title, else the id)")
     parser.add_argument("--metadata", type=Path, default=None, metavar="META.json",
                         help="JSON object: title, object, institution, licence, capture_date, ...")
-    parser.add_argument("--keep", type=integer, default=3, metavar="N", help=f"versions of the object to keep (1..{MAX_KEEP})")
+    parser.add_argument("--keep", type=integer, default=3, metavar="N", help=f"versions of the object to keep (1..{defaults.MAX_KEEP})")
     parser.add_argument("--tiles", action="store_true",
                         help="publish DeepZoom pyramids even for images of 4096 px or less")
-    parser.add_argument("--tile-size", type=integer, default=256, help="tile side of the DeepZoom pyramids")
+    parser.add_argument("--tile-size", type=integer, default=256, metavar="PX", help="tile side of the DeepZoom pyramids")
     parser.set_defaults(func=run)
     return parser
 
 
 def run(args) -> int:
     """Publish ``args.bundle`` into ``args.site``."""
+    from flows.progress import progress_bar
+    from publish.metadata import read_metadata, text_problem
+    from publish.site import MAX_KEEP, check_separate, publish_bundle, validate_object_id
+
     try:
         validate_object_id(args.object_id)
     except ValueError as exc:

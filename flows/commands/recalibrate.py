@@ -2,7 +2,9 @@
 
 ``rtiflow recalibrate SESSION`` estimates the session's lights again from its spheres (or from
 ``--sphere X,Y,R`` given by hand) and republishes it; the old lights go to
-``calib-history/NNN/``, the old page stays as an older version of the site.
+``calib-history/NNN/``, the old page stays as an older version of the site. It says how far the
+lights moved (mean and largest angle, and the light that moved most:
+:mod:`flows.lightchange`), so a routine refresh can be told from a knocked dome.
 
 ``rtiflow recalibrate CALIBRATION_SESSION --profile DOME.json --captures CAPTURES`` adds a new
 version to the dome profile from a calibration capture and republishes every session of
@@ -24,10 +26,15 @@ import argparse
 from pathlib import Path
 
 from flows.commands import HelpFormatter
-from flows.commands.calibrate import parse_sphere
 from flows.errors import BatchError, FlowsError, OptionError
 from flows.launch import add_prefect_options, say, start_prefect
-from formats.overlap import check_outside_inputs
+
+
+def sphere(text: str):
+    """``--sphere X,Y,R`` as ``rtiflow calibrate`` reads it (that module loaded only when given)."""
+    from flows.commands.calibrate import parse_sphere
+
+    return parse_sphere(text)
 
 
 def register(subparsers) -> None:
@@ -43,13 +50,13 @@ def register(subparsers) -> None:
     parser.add_argument("session", metavar="SESSION", help="session folder")
     parser.add_argument("--site", metavar="SITE_DIR",
                         help="site to republish into (default: where the session was published)")
-    parser.add_argument("--sphere", dest="spheres", metavar="X,Y,R", type=parse_sphere, action="append",
+    parser.add_argument("--sphere", dest="spheres", metavar="X,Y,R", type=sphere, action="append",
                         help="a sphere given by hand, in image pixels (repeatable)")
     parser.add_argument("--profile", metavar="DOME.json",
                         help="add a version to this dome profile from SESSION (a calibration capture)")
     parser.add_argument("--captures", metavar="CAPTURES",
                         help="with --profile: the sessions to republish")
-    parser.add_argument("--dome-diameter-mm", type=float, help="recorded in the new profile version")
+    parser.add_argument("--dome-diameter-mm", type=float, metavar="MM", help="recorded in the new profile version")
     add_prefect_options(parser, dask=False)
     parser.set_defaults(func=run)
 
@@ -64,8 +71,11 @@ def run(args) -> int:
     if args.captures and not Path(args.captures).is_dir():
         raise OptionError("--captures", f"captures folder {args.captures} does not exist")
     if args.site:
+        from formats.overlap import check_outside_inputs
+
         check_outside_inputs(args.site, [folder, *([args.captures] if args.captures else [])], what="site")
     start_prefect(args)
+    from flows.lightchange import LightChange, describe
     from flows.recalibrate import recalibrate
 
     try:
@@ -79,6 +89,8 @@ def run(args) -> int:
         print(f"added version {lights['version']} ({lights['leds']} LEDs) to {lights['profile']}")
     else:
         print(f"new lights {lights} (the previous ones are in {folder / 'calib-history'})")
+    change = result.get("light_change")
+    print(describe(LightChange(**change) if change else None))
     for name, page in result["republished"].items():
         print(f"republished {name}  {page}")
     if not result["republished"]:

@@ -32,17 +32,8 @@ import os
 import sys
 from pathlib import Path
 
-import cv2
-import numpy as np
-
-from encode.bundle import read_bundle
-from encode.render import RBF_KERNELS, normalise_light, render, to_uint8
-from flows.commands import HelpFormatter
+from flows.commands import HelpFormatter, defaults
 from flows.errors import FlowsError, OptionError
-from flows.outputs import check_output_folder, output_folder
-from formats.colour import srgb_encode
-from formats.durable import write_bytes
-from formats.info_json import bundle_folder
 
 __all__ = ["register", "run", "check_light", "check_output", "HORIZON_TOLERANCE_DEG"]
 
@@ -61,20 +52,21 @@ def register(subparsers) -> argparse.ArgumentParser:
         "renderer and write an 8-bit sRGB PNG.",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("bundle", type=Path, help="bundle folder (info.json + plane_N.jpg)")
+    parser.add_argument("bundle", type=Path, metavar="BUNDLE_DIR", help="bundle folder (info.json + plane_N.jpg)")
     parser.add_argument("--light", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"),
                         help="light direction: x image right, y image top, z toward the camera "
                         f"(normalised; z >= 0, or at most {HORIZON_TOLERANCE_DEG:g}° below the horizon)")
-    parser.add_argument("-o", "--output", type=Path, required=True,
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="PNG",
                         help="PNG file to write (outside the bundle folder)")
-    parser.add_argument("--kernel", choices=RBF_KERNELS, default="sigma",
-                        help="RBF interpolation: relight's Gaussian with the bundle's sigma, or OpenLIME's adaptive one")
+    parser.add_argument("--kernel", choices=defaults.RBF_KERNELS, default="sigma", metavar="KERNEL",
+                        help="RBF interpolation: sigma (relight's Gaussian with the bundle's sigma) or "
+                        "adaptive (OpenLIME's)")
     parser.set_defaults(func=run)
     return parser
 
 
-def check_light(light) -> tuple[np.ndarray, str | None]:
-    """Return ``--light`` as a unit vector and a warning (or None); refuse what no dome has.
+def check_light(light):
+    """Return ``--light`` as a unit vector (an ndarray) and a warning (or None); refuse what no dome has.
 
     Raises
     ------
@@ -90,6 +82,8 @@ def check_light(light) -> tuple[np.ndarray, str | None]:
     >>> check_light([1.0, 0.0, -0.05])[1]
     '--light: points 2.9° below the horizon (z < 0); the bundle has no light there, the render extrapolates'
     """
+    from encode.render import normalise_light
+
     shown = " ".join(map(str, light))
     if not all(math.isfinite(v) for v in light):
         raise OptionError("--light", f"needs a non-zero finite direction, got {shown}")
@@ -117,6 +111,8 @@ def check_output(output: Path, bundle: Path) -> None:
     OptionError
         Naming ``-o``.
     """
+    from formats.info_json import bundle_folder
+
     folder = bundle_folder(bundle)
     real_out = Path(os.path.realpath(output))
     real_folder = Path(os.path.realpath(folder))
@@ -132,14 +128,20 @@ def check_output(output: Path, bundle: Path) -> None:
         raise OptionError("-o", f"the output must be a .png file, got {output}")
 
 
-def write_png(path: Path, rgb: np.ndarray) -> Path:
-    """Write an RGB uint8 image as PNG, atomically and durably (:mod:`formats.durable`); return it.
+def write_png(path: Path, rgb) -> Path:
+    """Write an RGB uint8 image (ndarray of shape (H, W, 3)) as PNG, atomically and durably
+    (:mod:`formats.durable`); return it.
 
     Raises
     ------
     OSError
         The file cannot be written (nothing is left behind then).
     """
+    import cv2
+    import numpy as np
+
+    from formats.durable import write_bytes
+
     ok, data = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
     if not ok:  # pragma: no cover - OpenCV always encodes an 8-bit RGB image
         raise FlowsError(f"{path}: PNG encoding failed")
@@ -148,6 +150,13 @@ def write_png(path: Path, rgb: np.ndarray) -> Path:
 
 def run(args) -> int:
     """Render ``args.bundle`` at ``args.light`` into ``args.output``."""
+    import numpy as np
+
+    from encode.bundle import read_bundle
+    from encode.render import render, to_uint8
+    from flows.outputs import check_output_folder, output_folder
+    from formats.colour import srgb_encode
+
     light, warning = check_light(args.light)
     check_output(args.output, args.bundle)
     bundle = read_bundle(args.bundle)

@@ -17,7 +17,6 @@ from pathlib import Path
 
 from flows.commands import HelpFormatter, integer
 from flows.errors import OptionError
-from publish.server import make_server
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -30,7 +29,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         formatter_class=HelpFormatter,
     )
     parser.add_argument("site", type=Path, metavar="SITE_DIR", help="site folder made by rtiflow publish")
-    parser.add_argument("--port", type=integer, default=8000, help="TCP port (0: any free port)")
+    parser.add_argument("--port", type=integer, default=8000, metavar="PORT", help="TCP port (0: any free port)")
     parser.set_defaults(func=run)
     return parser
 
@@ -39,6 +38,8 @@ def run(args) -> int:
     """Serve ``args.site`` until interrupted."""
     if not 0 <= args.port <= 65535:
         raise OptionError("--port", f"must be in 0..65535, got {args.port}")
+    from publish.server import make_server
+
     server = make_server(args.site, port=args.port)
     url = f"http://127.0.0.1:{server.server_address[1]}/"
     print(f"serving {args.site} at {url} (Ctrl-C to stop)", flush=True)

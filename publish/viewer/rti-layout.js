@@ -209,7 +209,7 @@ export async function openBundle(baseUrl) {
     ? info.yccplanes.reduce((a, b) => a + b, 0) : info.nplanes;
   const njpegs = Math.ceil(nplanes / 3);
   let dzi = null;
-  if (kind !== "image") {
+  if (kind !== "image" && (info.format === undefined || info.format === "jpg")) {
     const text = dziGuess;
     if (text === null && kind === "deepzoom") throw new LoadError(base + "plane_0.dzi", "missing (manifest.json says deepzoom)");
     if (text !== null) {
@@ -222,9 +222,19 @@ export async function openBundle(baseUrl) {
       kind = "image";
     }
   }
-  const ext = kind === "image" ? ".jpg" : ".dzi";
+  if (kind === null) kind = "image"; // a webp/avif bundle without a manifest: flat
+  // info.json's format: "jpg" (relight's three planes per JPEG) or "webp"/"avif", one greyscale
+  // image plane_J_C per plane (channel C of plane image J), flat only (formats/bundle.py).
+  const format = info.format === undefined ? "jpg" : info.format;
+  if (!["jpg", "webp", "avif"].includes(format)) throw new LoadError(base + "info.json", `unknown plane format ${JSON.stringify(format).slice(0, 20)}`);
+  if (format !== "jpg" && kind !== "image") throw new LoadError(base + "plane_0.dzi", `DeepZoom pyramids of ${format} planes are not supported`);
+  const ext = kind === "image" ? "." + format : ".dzi";
   const rasters = {};
-  for (let j = 0; j < njpegs; j++) rasters[`plane_${j}`] = `plane_${j}${ext}`;
+  if (format === "jpg") {
+    for (let j = 0; j < njpegs; j++) rasters[`plane_${j}`] = `plane_${j}${ext}`;
+  } else {
+    for (let p = 0; p < nplanes; p++) rasters[`plane_${Math.floor(p / 3)}_${p % 3}`] = `plane_${Math.floor(p / 3)}_${p % 3}${ext}`;
+  }
   const normalsName = manifest && typeof manifest.normals === "string" ? manifest.normals : null;
   if (normalsName && /^normals\.(jpg|png|dzi)$/.test(normalsName) && (kind === "deepzoom") === normalsName.endsWith(".dzi")) {
     rasters.normals = normalsName;

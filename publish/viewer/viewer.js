@@ -10,7 +10,8 @@ import { makeModel, normalizeLight } from "./rti-weights.js";
 import { openBundle } from "./rti-layout.js";
 import { Renderer, TileStore } from "./rti-renderer.js";
 import { describeLight, showMetadata } from "./rti-panel.js";
-import { setupPointer } from "./rti-input.js";
+import { lightAbove, lightOnDisc, setupPointer } from "./rti-input.js";
+import { ModeSettings, modeProblem, modeUsesNormals, setupModeKeys, setupModePanel } from "./rti-modes.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -56,6 +57,12 @@ const api = {
     return { ...marks, ...(st.marks || {}), uploadMs: st.uploadMs || 0, mipmapMs: st.mipmapMs || 0, drawMs: stats.drawMs };
   },
 };
+// The rendering modes' parameters (rti-modes.js: ks, exp, gain, amount, radius; URL values clamped).
+const modeSettings = new ModeSettings(params);
+modeSettings.listeners.push(() => requestDraw());
+api.setModeParams = (values) => { modeSettings.set(values); return ready.then(frame); };
+api.getModeParams = () => ({ ...modeSettings.values });
+api.getMode = () => state.display;
 window.rtiViewer = api;
 
 // ------------------------------------------------------------------ frames
@@ -119,7 +126,7 @@ function drawFrame() {
   const store = state.store;
   const level = chooseLevel();
   const wanted = visibleTiles(level);
-  const needNormals = state.display === "normals";
+  const needNormals = modeUsesNormals(state.display, state.model);
   store.want(wanted, { normals: needNormals });
   const usable = (t) => t && t.ready && (!needNormals || t.normalsReady);
   const missing = new Set();
@@ -141,7 +148,7 @@ function drawFrame() {
     }
   }
   const drawStart = performance.now();
-  state.renderer.begin();
+  state.renderer.begin({ light: state.light, values: modeSettings.values });
   for (let l = 0; l < level; l++) { // coarser tiles already loaded stand in while finer ones load
     for (const [lv, c, r] of visibleTiles(l)) {
       const t = store.get(lv, c, r);
@@ -324,13 +331,10 @@ function setLight(x, y, z) {
 }
 
 // Map a point in an element to a light: the disc of radius R around the centre is the
-// hemisphere seen from above (x to the right, y up), outside it the light is at the horizon.
+// hemisphere seen from above (x to the right, y up), held at the pointer's lowest elevation
+// (MIN_ELEVATION_DEG in rti-input.js: a point past that ring gives the light on it).
 function lightFromPoint(px, py, cx, cy, radius) {
-  let x = (px - cx) / radius, y = -(py - cy) / radius;
-  const r = Math.hypot(x, y);
-  if (r > 1) { x /= r; y /= r; }
-  const z = Math.sqrt(Math.max(0, 1 - x * x - y * y));
-  setLightNow(x, y, Math.max(z, 1e-6));
+  setLightNow(...lightOnDisc(px, py, cx, cy, radius));
 }
 
 function lightFromCanvasEvent(e) {
@@ -340,15 +344,14 @@ function lightFromCanvasEvent(e) {
 
 // ------------------------------------------------------------------ modes and tools
 
+// mode: light | normals | specular | gain | unsharp | relief | layer:N (rti-modes.js).
 function setMode(mode) {
-  if (mode === "normals" && !(state.bundle && "normals" in state.bundle.rasters)) {
-    return Promise.reject(new Error("this bundle has no normals image"));
-  }
-  if (mode !== "light" && mode !== "normals" && !/^layer:\d+$/.test(mode)) {
-    return Promise.reject(new Error(`unknown mode ${mode}`));
-  }
+  if (!state.bundle) return Promise.reject(new Error("the bundle is not open yet"));
+  const problem = modeProblem(mode, "normals" in state.bundle.rasters, state.model, state.layerCount);
+  if (problem) return Promise.reject(new Error(`mode ${String(mode).slice(0, 40)}: ${problem}`));
   state.display = mode;
   $("rti-normals").setAttribute("aria-pressed", String(mode === "normals"));
+  if (state.modePanel) state.modePanel(mode);
   return ready.then(frame);
 }
 
@@ -386,12 +389,11 @@ const controls = {
   },
 };
 
+// An arrow key moves the light's projection by (dx, dy), never below the lowest elevation a
+// drag gives (a nudge past that ring leaves the light on it).
 function nudgeLight(dx, dy) {
-  let [x, y] = state.light;
-  x += dx; y += dy;
-  const r = Math.hypot(x, y);
-  if (r > 1) { x /= r; y /= r; }
-  setLightNow(x, y, Math.max(1e-6, Math.sqrt(Math.max(0, 1 - x * x - y * y))));
+  const [x, y] = state.light;
+  setLightNow(...lightAbove(x + dx, y + dy));
 }
 
 function setupKeys() {
@@ -452,9 +454,10 @@ async function start() {
   const layerCount = model.njpegs + ("normals" in bundle.rasters ? 1 : 0);
   state.bundle = bundle;
   state.model = model;
+  state.layerCount = layerCount;
   const mode = params.get("mode");
-  if (mode === "normals" && "normals" in bundle.rasters) state.display = "normals";
-  else if (mode && /^layer:\d+$/.test(mode) && Number(mode.slice(6)) < layerCount) state.display = mode;
+  if (mode && !modeProblem(mode, "normals" in bundle.rasters, model, layerCount)) state.display = mode;
+  else if (mode) console.warn(`ignoring mode=${mode.slice(0, 40)}: ${modeProblem(mode, "normals" in bundle.rasters, model, layerCount)}`);
   const canvas = $("rti-canvas");
   // The first frame's images are asked for before the WebGL context exists (creating it waits
   // for the GPU process): images only reach the renderer after it is set, in a later task.
@@ -463,11 +466,14 @@ async function start() {
     onError: fail,
   });
   resizeCanvas();
-  state.store.want(visibleTiles(chooseLevel()), { normals: state.display === "normals" });
+  state.store.want(visibleTiles(chooseLevel()), { normals: modeUsesNormals(state.display, model) });
   marks.requested = performance.now();
   showMetadata(bundle, model, $);
   $("rti-normals").hidden = !("normals" in bundle.rasters);
   $("rti-normals").setAttribute("aria-pressed", String(state.display === "normals"));
+  const modeHooks = { settings: modeSettings, setMode, getMode: () => state.display, active: () => !!state.bundle };
+  state.modePanel = setupModePanel($("rti-modes"), { ...modeHooks, hasNormals: "normals" in bundle.rasters, model, layerCount });
+  setupModeKeys(modeHooks);
   marks.glStart = performance.now();
   state.renderer = new Renderer(canvas, model, layerCount);
   state.store.renderer = state.renderer;

@@ -1,9 +1,16 @@
-"""``rtiflow demo`` as a user runs it on a fresh machine: its own ephemeral Prefect API."""
+"""``rtiflow demo`` as a user runs it on a fresh machine: its own ephemeral Prefect API.
+
+The README's quick-start line runs as written, in a copy of the repository, with a fresh virtual
+environment and ``pip install -e .``; only the options of a small demo are appended to its last
+command (``rtiflow demo``), so that it takes a minute rather than several.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import time
@@ -12,6 +19,22 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
+SMALL_DEMO = "--leds 12 --size 160x120 --method ptm --holdout 4 --session-id first --json demo.json"
+
+
+def readme_block(heading: str) -> list[str]:
+    """The command lines of the first ``bash`` block after ``heading``."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```bash\n(.*?)```", text[text.index(heading):], re.S).group(1)
+    return [line for line in block.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+
+
+def copy_of_repository(target: Path) -> Path:
+    """The sources of this checkout, without what a checkout does not carry (git, builds, outputs)."""
+    skip = shutil.ignore_patterns(".git", ".venv", "rtiflow-demo", ".rtiflow", "__pycache__", "*.egg-info",
+                                  ".pytest_cache", "build", "dist")
+    shutil.copytree(REPO, target, ignore=skip, symlinks=True)
+    return target
 
 
 def clean_env(home: Path) -> dict:
@@ -34,17 +57,21 @@ def servers_of(pid: int) -> list[str]:
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
-    work = tmp_path_factory.mktemp("fresh")
+    """The README's quick-start line, run in a shell in a fresh copy of the repository."""
+    (line,) = readme_block("## Quick start")
+    assert line.endswith("&& rtiflow demo"), line
+    work = copy_of_repository(tmp_path_factory.mktemp("fresh") / "rtiflow")
     home = tmp_path_factory.mktemp("home")
-    result = rtiflow("demo", "--leds", "12", "--size", "160x120", "--method", "ptm", "--holdout", "4",
-                     "--session-id", "first", "--json", "demo.json", cwd=work, env=clean_env(home))
+    result = subprocess.run(["bash", "-c", f"{line} {SMALL_DEMO}"], cwd=work, env=clean_env(home),
+                            capture_output=True, text=True, timeout=1200)
     return work, home, result
 
 
 def test_demo_runs_the_whole_path(demo_run):
     work, home, result = demo_run
     assert result.returncode == 0, result.stderr[-3000:]
-    out = result.stdout
+    assert (work / ".venv" / "bin" / "rtiflow").exists()  # the quick start's own environment
+    out = result.stdout[result.stdout.index("rtiflow session "):]  # after pip's lines
     for label in ("frames", "calibration error", "quality (fit)", "quality (unseen)", "bundle",
                   "time per step", "published page", "view it"):
         assert label in out, f"{label!r} missing from the summary:\n{out}"
@@ -66,9 +93,24 @@ def test_demo_keeps_prefect_in_the_project_and_quiet(demo_run):
     work, home, result = demo_run
     assert (work / ".rtiflow" / "prefect" / "prefect.db").exists()
     assert not (home / ".prefect").exists()  # never the user's home
-    noisy = [line for line in result.stderr.splitlines()
-             if "Traceback" in line or " | INFO " in line or " | ERROR " in line or "WARNING" in line]
+    demo_err = result.stderr[result.stderr.index("rtiflow demo: writing about"):]  # after pip's lines
+    noisy = [line for line in demo_err.splitlines()
+             if "Traceback" in line or " | INFO " in line or " | ERROR " in line or "WARNING" in line
+             or "usage data" in line or "telemetry" in line.lower()]
     assert not noisy, "\n".join(noisy[:20])
+
+
+def test_demo_says_what_it_writes_and_what_it_waits_for(demo_run):
+    """Before the capture: where the output goes and how much, then the wait for Prefect's API."""
+    work, home, result = demo_run
+    lines = result.stderr[result.stderr.index("rtiflow demo: writing about"):].splitlines()
+    assert re.fullmatch(r"rtiflow demo: writing about \d+ MB into rtiflow-demo/ \(captures/, site/\); "
+                        r"--out DIR chooses the folder", lines[0]), lines[0]
+    assert lines[1] == "rtiflow demo: starting Prefect's local API (first run here: creating its database)…"
+    assert re.fullmatch(r"rtiflow demo: Prefect's local API answers \(\d+\.\d s\)", lines[2]), lines[2]
+    written = sum(p.stat().st_size for p in (work / "rtiflow-demo").rglob("*") if p.is_file())
+    said = int(re.search(r"about (\d+) MB", lines[0]).group(1))
+    assert said / 2 <= written / 1e6 <= said * 2, (said, written)
 
 
 def test_demo_leaves_no_server_behind(tmp_path):

@@ -157,14 +157,14 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_bundle(tmp_path, monkeypa
     before = {p.name: p.read_bytes() for p in target.iterdir()}
     calls = []
 
-    def failing_save(path, rgb, quality, **options):  # the disk fills up on the second plane
+    def failing_save(path, pixels, fmt, quality, **options):  # the disk fills up on the second plane
         calls.append(path)
         if len(calls) == 2:
             raise OSError(28, "No space left on device")
-        real_save(path, rgb, quality, **options)
+        real_save(path, pixels, fmt, quality, **options)
 
-    real_save = bundle_module._save_jpeg
-    monkeypatch.setattr(bundle_module, "_save_jpeg", failing_save)
+    real_save = bundle_module.write_plane_image
+    monkeypatch.setattr(bundle_module, "write_plane_image", failing_save)
     new = builders.build("ptm", "rgb", 18)
     with pytest.raises(BundleError, match="No space left"):
         write_bundle(target, new.bundle, overwrite=True)

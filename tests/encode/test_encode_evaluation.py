@@ -93,3 +93,38 @@ def test_choose_holdout(tmp_path):
     assert choose_holdout(recorded, 9, every=4) == ([3, 7], None)
     with pytest.raises(InputError, match=r"b: was fitted on 7 lights with 2 held out, but l\.lp lists 8 lights"):
         choose_holdout(recorded, 8, bundle_name="b", lights_name="l.lp")
+
+
+@pytest.mark.parametrize("colorprofile, space", [("sRGB", None), ("sRGB", "srgb"), ("RGB", None), ("RGB", "linear")])
+def test_the_loader_gives_read_images_values_exactly(tmp_path, colorprofile, space):
+    """8- and 16-bit frames go through a table of every stored value, float TIFFs straight: all
+    three give :func:`encode.images.read_image`'s values (and its linearisation) bit for bit."""
+    case = builders.build("ptm", "rgb", 9)
+    case.bundle.info.colorprofile = colorprofile
+    case.bundle.info.extra = {} if space is None else {"input_space": space}
+    rng = np.random.default_rng(3)
+    paths = []
+    for name, data in [("a.png", rng.integers(0, 256, (6, 5, 3), dtype=np.uint8)),
+                       ("b.png", rng.integers(0, 65536, (6, 5, 3), dtype=np.uint16)),
+                       ("c.tif", rng.uniform(-0.1, 1.1, (6, 5, 3)).astype(np.float32)),
+                       ("d.png", rng.integers(0, 65536, (6, 5), dtype=np.uint16))]:  # grey
+        paths.append(tmp_path / name)
+        assert cv2.imwrite(str(paths[-1]), data)
+    new, old = image_loader(case.bundle, paths), the_old_loader(case.bundle, paths)
+    for i in range(len(paths)):
+        got, want = new(i), old(i)
+        assert got.dtype == want.dtype == np.float32 and got.shape == want.shape == (6, 5, 3)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_workers_change_nothing_but_the_time(tmp_path):
+    case = builders.build("rbf", "mrgb", 9)
+    bundle = read_bundle(write_bundle(tmp_path / "bundle", case.bundle))
+    paths = write_frames(tmp_path / "in", bundle, LIGHTS, bits=16)
+    ticks = []
+    one = evaluate_folder(bundle, paths, LIGHTS, workers=1)
+    three = evaluate_folder(bundle, paths, LIGHTS, workers=3, progress=lambda d, t: ticks.append((d, t)))
+    assert one == three
+    assert ticks == [(d, 8) for d in range(1, 9)]  # from the calling thread, in order
+    with pytest.raises(ValueError, match="workers"):
+        evaluate_folder(bundle, paths, LIGHTS, workers=0)

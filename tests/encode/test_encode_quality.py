@@ -63,6 +63,46 @@ def test_ssim_matches_an_independent_implementation():
     assert ssim(x, np.clip(x + rng.normal(0, 40, x.shape), 0, 255)) < value
 
 
+def test_shown_values_are_those_of_to_uint8():
+    """The evaluation rounds renders in float32, in place: the bytes to_uint8 gives, as floats."""
+    from encode.quality import _shown
+
+    rng = np.random.default_rng(2)
+    rendered = rng.uniform(-50, 300, (40, 30, 3)).astype(np.float32)
+    rendered[0, :4, 0] = [np.nan, np.inf, -np.inf, 0.5]
+    rendered[1, :4, 0] = [1.5, 2.5, 254.5, 255.49]
+    want = to_uint8(rendered).astype(np.float32)
+    np.testing.assert_array_equal(_shown(rendered.copy()), want)
+
+
+def test_ssim_in_strips_is_ssim_of_the_whole_image():
+    """Strips with half a window of margin give the map of the whole image (to rounding)."""
+    import cv2
+
+    from encode import quality
+
+    rng = np.random.default_rng(4)
+    x = gaussian_filter(rng.uniform(0, 255, (203, 700, 3)), (1.0, 1.0, 0))
+    y = np.clip(x + rng.normal(0, 12, x.shape), 0, 255).round()
+
+    def whole(a, b):  # the formula on whole planes, one channel at a time
+        out = []
+        for c in range(3):
+            def g(v):
+                return cv2.GaussianBlur(np.ascontiguousarray(v), (11, 11), 1.5, borderType=cv2.BORDER_REFLECT)
+            p, q = a[..., c], b[..., c]
+            mu_a, mu_b = g(p), g(q)
+            va, vb, cov = g(p * p) - mu_a * mu_a, g(q * q) - mu_b * mu_b, g(p * q) - mu_a * mu_b
+            m = (2 * mu_a * mu_b + 6.5025) * (2 * cov + 58.5225) / ((mu_a**2 + mu_b**2 + 6.5025) * (va + vb + 58.5225))
+            out.append(m[5:-5, 5:-5].mean())
+        return float(np.mean(out))
+
+    assert quality.SSIM_STRIP_VALUES // (700 * 3) < (203 - 10) // 3  # several strips
+    assert ssim(x, y) == pytest.approx(whole(x, y), abs=1e-12)
+    assert ssim(x[..., 0], y[..., 0]) == pytest.approx(ssim(x[..., :1], y[..., :1]), abs=1e-12)
+    assert ssim(x, x) == pytest.approx(1.0, abs=1e-12)
+
+
 def _case_images(case, lights):
     return np.stack([to_uint8(render(case.bundle, light)).astype(np.float32) for light in lights])
 

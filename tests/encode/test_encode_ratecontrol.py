@@ -63,10 +63,11 @@ def test_measured_curves_are_the_real_jpeg_sizes_and_fall_with_quality():
 
 
 def test_large_planes_are_measured_on_tiles_within_a_few_percent():
-    planes = smooth_planes(height=1024, width=768, njpegs=1)
+    planes = smooth_planes(height=1024, width=768, njpegs=3)
     curves = measure_curves(planes, ptm_info(1024, 768), qualities=(60, 90))
-    real = [len(jpeg_bytes(planes, q, keep_rgb=False)) for q in (60, 90)]
-    assert curves.nbytes[0].tolist() == pytest.approx(real, rel=0.05)
+    for j in range(3):
+        real = [len(jpeg_bytes(planes[..., 3 * j : 3 * j + 3], q, keep_rgb=False)) for q in (60, 90)]
+        assert curves.nbytes[j].tolist() == pytest.approx(real, rel=0.05)
 
 
 def test_byte_budget_is_met_with_the_least_distortion():
@@ -181,3 +182,46 @@ def test_target_psnr_buys_fewer_bytes_for_a_lower_target(stack, tmp_path):
         assert rate["mode"] == "target_psnr" and "held_out_psnr" in rate["predicted"]
         sizes.append(bundle_bytes(out))
     assert sizes[0] < sizes[1]
+
+
+@pytest.mark.parametrize("codec, fmt", [("avif", "avif"), ("webp", "webp")])
+def test_greyscale_codecs_code_each_plane_on_its_own(stack, tmp_path, codec, fmt):
+    """WebP/AVIF: one greyscale image per plane, a quality for each, read back as written."""
+    from encode.bundle import read_bundle
+    from encode.codecs import QUALITIES as FORMAT_QUALITIES
+    from encode.codecs import decode_plane_image
+
+    paths, lights = stack
+    out = encode_folder_to(tmp_path / "b", paths, lights, EncodeOptions(method="bilinear", planes=9, codec=codec))
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["info.json"] + sorted(f"plane_{p // 3}_{p % 3}.{fmt}" for p in range(9))
+    info = read_info(out)
+    assert info.format == fmt and '"format": "%s"' % fmt in (out / "info.json").read_text()
+    rate = info.extra["rate"]
+    assert len(rate["plane_quality"]) == 9 and set(rate["plane_quality"]) <= set(FORMAT_QUALITIES[fmt])
+    assert rate["predicted"]["kb"] == pytest.approx(bundle_bytes(out) / 1024, rel=0.02)
+    back = read_bundle(out)
+    assert back.planes.shape == (info.height, info.width, 9)
+    for p in (0, 4, 8):
+        plane = decode_plane_image(out / f"plane_{p // 3}_{p % 3}.{fmt}", fmt, 1)
+        np.testing.assert_array_equal(back.planes[..., p : p + 1], plane)
+    # A greyscale image is decoded as the values it was given when the codec is lossless enough.
+    truth = encode_folder_to(tmp_path / "j", paths, lights, EncodeOptions(method="bilinear", planes=9, quality=95))
+    reference = read_bundle(truth)
+    light = lights[3]
+    assert np.abs(render(back, light) - render(reference, light)).mean() < 2.0
+
+
+def test_a_plane_image_that_is_not_its_format_is_refused(stack, tmp_path):
+    from encode.bundle import read_bundle
+    from encode.errors import BundleError
+
+    paths, lights = stack
+    out = encode_folder_to(tmp_path / "b", paths, lights, EncodeOptions(method="bilinear", planes=6, codec="avif",
+                                                                         quality=60))
+    (out / "plane_1_2.avif").write_bytes(b"\xff\xd8\xff\xe0 not an avif")
+    with pytest.raises(BundleError, match=r"plane_1_2\.avif: not a readable AVIF plane image"):
+        read_bundle(out)
+    (out / "plane_1_2.avif").unlink()
+    with pytest.raises(BundleError, match=r"plane_1_2\.avif: missing plane image"):
+        read_bundle(out)

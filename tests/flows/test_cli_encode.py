@@ -167,6 +167,9 @@ BAD_INPUTS = {
     "ycc-planes-and-planes": (
         lambda f: None, ["--ycc-planes", "6,6", "--planes", "9"], "--ycc-planes: 6,6 makes 18 planes, but planes is 9$",
     ),
+    "ycc-planes-from-planes": (  # the split is the encoder's, so the option given is to blame
+        lambda f: None, ["--planes", "20"], "error: --planes: ycc .*multiple of 3 from 6 to 36.*got 20$",
+    ),
     "bad-sigma": (lambda f: None, ["--sigma", "-1"], "--sigma must be a positive number, got -1.0$"),
     "bad-regularisation": (lambda f: None, ["--regularisation", "0"], "--regularisation must be a positive number"),
     "bad-resolution": (lambda f: None, ["--resolution", "2"], "--resolution must be an integer from 3 to 20, got 2$"),

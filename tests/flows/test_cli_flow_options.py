@@ -50,7 +50,7 @@ BATCH_CASES = {
     "quality-high": (["--quality", "101"], "--quality: ", "must be an integer from 1 to 100, got 101"),
     "holdout": (["--holdout", "1"], "--holdout: ", "must be an integer >= 2, got 1"),
     "planes": (["--method", "ptm", "--planes", "27"], "--planes: ", "ptm takes 9 or 18, got 27"),
-    "ycc-planes": (["--method", "ycc", "--planes", "7"], "--planes: ", "but planes is 7"),
+    "ycc-planes": (["--method", "ycc", "--planes", "7"], "--planes: ", "multiple of 3 from 6 to 36"),
     "lights-profile": (["--lights", "profile"], "--profile: ", "--lights profile needs"),
     "dask-workers": (["--dask-workers", "0"], "--dask-workers: ", "got 0"),
     "dask-address": (["--dask-address", "localhost"], "--dask-address: ", "tcp://HOST:PORT, got 'localhost'"),
@@ -76,7 +76,7 @@ DEMO_CASES = {
     "dask-workers": (["--dask-workers", "0"], "--dask-workers: ", "got 0"),
     "dask-address": (["--dask-address", "tcp://"], "--dask-address: ", "tcp://HOST:PORT"),
     "api-url": (["--api-url", "notaurl"], "--api-url: ", "got 'notaurl'"),
-    "ycc-planes": (["--method", "ycc", "--planes", "7"], "--planes: ", "but planes is 7"),
+    "ycc-planes": (["--method", "ycc", "--planes", "7"], "--planes: ", "multiple of 3 from 6 to 36"),
     "planes": (["--method", "hsh", "--planes", "9"], "--planes: ", "hsh takes 12 or 27, got 9"),
 }
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,6 +39,12 @@ def test_batch_twice_publishes_then_does_nothing(captures, tmp_path, prefect_ser
                     cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-2000:]
     assert "2 published, 0 up to date" in first.stdout
+    # the wall time is the whole command's: Prefect's start-up and shutdown are in it, and named
+    took = re.search(r"in ([\d.]+) s \(Prefect start-up ([\d.]+) s, the pass ([\d.]+) s, "
+                     r"Prefect shutdown ([\d.]+) s\)", first.stdout)
+    assert took, first.stdout
+    total, *parts = (float(v) for v in took.groups())
+    assert total >= sum(parts) - 0.2  # each figure is rounded to 0.1 s
     second = rtiflow("batch", str(captures), str(site), "--method", "ptm", "--api-url", prefect_server,
                      cwd=tmp_path)
     assert second.returncode == 0 and "0 published, 2 up to date" in second.stdout

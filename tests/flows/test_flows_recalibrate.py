@@ -38,6 +38,9 @@ def test_recalibrating_a_capture_keeps_the_old_lights_and_page(tmp_path):
     result = recalibrate(str(session), spheres=by_hand)
 
     assert result["republished"] == {"coin": str(site / "coin" / "index.html")}
+    change = result["light_change"]  # the same spheres, found or given: the lights barely move
+    assert change["count"] == len(read_lp(session / "lights.lp").names) and change["worst"].startswith("led-")
+    assert 0 <= change["mean_deg"] <= change["max_deg"] < 1.0
     assert (session / "calib-history" / "001" / "lights.lp").read_text() == old_lights
     calib = json.loads((session / "calib.json").read_text())
     assert all("user" in s["source"] for s in calib["spheres"])
@@ -70,4 +73,7 @@ def test_recalibrating_a_profile_republishes_its_users(tmp_path):
     assert versions(site, "vase") == ["v0001", "v0002"]
     new = read_lp(captures / "vase" / "lights.lp").directions
     assert not np.allclose(new, nominal[: len(new)])  # the lights really changed
+    change = result["light_change"]  # LED by LED, version 1 (nominal) against version 2 (measured)
+    assert change["count"] == result["lights"]["leds"] and change["worst"].startswith("LED ")
+    assert 0 < change["mean_deg"] <= change["max_deg"]
     assert [c.reason for c in pending(captures, settings, site_dir=site)] == ["up to date"]

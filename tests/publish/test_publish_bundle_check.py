@@ -58,6 +58,7 @@ def test_missing_info_and_bad_json_name_the_file(tmp_path):
         (lambda i: i.update(sigma=-1), "sigma must be a positive number"),
         (lambda i: i.update(lights=[0.1, 0.2]), "'lights' has 2 numbers, not a multiple of 3"),
         (lambda i: i["materials"][0]["scale"].__setitem__(0, "x"), "'scale' must be a list of numbers"),
+        (lambda i: i.update(format="gif"), "format must be one of jpg, webp, avif .*got 'gif'"),
     ],
 )
 def test_inconsistent_info_is_refused(copy_of, change, message):
@@ -113,3 +114,39 @@ def test_normals_and_pyramids_are_found(copy_of, tmp_path):
     (tiled / "plane_1_files" / "2" / "1_1.jpg").unlink()
     with pytest.raises(BundleCheckError, match=r"plane_1_files/2/1_1\.jpg: missing tile"):
         check_bundle(tiled)
+
+
+def _greyscale_copy(bundle_factory, tmp_path, fmt):
+    import dataclasses
+
+    from encode.bundle import read_bundle, write_bundle
+
+    bundle = read_bundle(bundle_factory("bilinear", "mrgb", 9))
+    return write_bundle(tmp_path / fmt, dataclasses.replace(bundle, info=dataclasses.replace(bundle.info, format=fmt)))
+
+
+@pytest.mark.parametrize("fmt", ["webp", "avif"])
+def test_greyscale_plane_bundles_are_checked_image_by_image(bundle_factory, tmp_path, fmt):
+    folder = _greyscale_copy(bundle_factory, tmp_path, fmt)
+    summary = check_bundle(folder)
+    assert summary.format == fmt and summary.layout == "image"
+    assert summary.planes == [f"plane_{p // 3}_{p % 3}.{fmt}" for p in range(9)]
+    jpeg = folder / f"plane_2_1.{fmt}"
+    Image.new("L", (160, 120)).save(jpeg, format="JPEG")
+    kind = "a WebP" if fmt == "webp" else "an AVIF"
+    with pytest.raises(BundleCheckError, match=rf"plane_2_1\.{fmt}: plane image is not {kind} image \(wrong first bytes\)"):
+        check_bundle(folder)
+    jpeg.unlink()
+    with pytest.raises(BundleCheckError, match=rf"plane_2_1\.{fmt}"):
+        check_bundle(folder)
+
+
+def test_greyscale_plane_bundles_are_published_flat_only(bundle_factory, tmp_path):
+    from publish.site import publish_bundle
+
+    folder = _greyscale_copy(bundle_factory, tmp_path, "avif")
+    with pytest.raises(BundleCheckError, match="published flat only .*--codec jpeg"):
+        publish_bundle(folder, tmp_path / "site", "coin", tiles=True)
+    assert not (tmp_path / "site" / "coin").exists()
+    result = publish_bundle(folder, tmp_path / "site", "coin")
+    assert not result.tiled and (tmp_path / "site" / "coin" / "plane_2_2.avif").is_file()

@@ -57,13 +57,15 @@ def test_drag_moves_the_light_with_the_pointer(viewer_url, page, goto_viewer, re
     dot = page.locator("#rti-light-dot")
     assert float(dot.get_attribute("cx")) == pytest.approx(50 + 44 * x, abs=0.01)
     assert float(dot.get_attribute("cy")) == pytest.approx(50 - 44 * y, abs=0.01)
-    # Dragging past the rim puts the light on the horizon, never below it.
+    # Dragging past the rim keeps the light at the lowest elevation, 15° (rti-input.js).
     page.mouse.move(cx, cy)
     page.mouse.down()
     page.mouse.move(cx - 3 * radius, cy, steps=3)
     page.mouse.up()
     x, y, z = page.evaluate("window.rtiViewer.frame()")
-    assert x == pytest.approx(-1, abs=1e-3) and abs(y) < 1e-3 and 0 < z < 1e-3
+    lowest = np.radians(15)
+    assert x == pytest.approx(-np.cos(lowest), abs=1e-6) and abs(y) < 1e-6
+    assert z == pytest.approx(np.sin(lowest), abs=1e-6)
 
 
 def test_light_widget_sets_the_light(viewer_url, page, goto_viewer):
@@ -87,11 +89,13 @@ def test_wheel_zooms_about_the_pointer_and_shift_drag_pans(viewer_url, page, got
     cw, ch = page.evaluate("[document.getElementById('rti-canvas').width, document.getElementById('rti-canvas').height]")
     assert view["mode"] == "fit"
     assert view["scale"] == pytest.approx(0.96 * min(cw / 160, ch / 120), rel=1e-6)
-    px, py = 120, 90  # canvas pixels
+    px, py = int(0.6 * cw), int(0.7 * ch)  # canvas pixels, clear of the mode panel (top left)
     under = (view["x"] + px / view["scale"], view["y"] + py / view["scale"])
     page.mouse.move(box["x"] + px, box["y"] + py)
     page.mouse.wheel(0, -300)
-    page.wait_for_function(f"window.rtiViewer.getView().scale > {view['scale'] * 1.2}")
+    # The wheel's zoom lands on the next animation frame: wait for it there (wait_for_function's
+    # string predicates are eval'd, which the page's Content-Security-Policy forbids).
+    _wait_in_page(page, f"window.rtiViewer.getView().scale > {view['scale'] * 1.2}")
     zoomed = page.evaluate("window.rtiViewer.frame().then(() => window.rtiViewer.getView())")
     assert zoomed["x"] + px / zoomed["scale"] == pytest.approx(under[0], abs=0.1)
     assert zoomed["y"] + py / zoomed["scale"] == pytest.approx(under[1], abs=0.1)
@@ -140,12 +144,27 @@ def test_metadata_panel_shows_the_fields_as_text(viewer_url, page, goto_viewer):
     assert tech["Encoding"] == "Bilinear · MRGB · 18 planes" and tech["Size"] == "160 × 120 px"
 
 
+def _wait_in_page(page, condition: str, frames: int = 3000) -> None:
+    """Wait, frame by frame, until ``condition`` (JavaScript) holds in the page; fail after ``frames`` frames.
+
+    Playwright's ``wait_for_function`` compiles string predicates with ``eval``, which the page's
+    Content-Security-Policy forbids; ``evaluate`` runs this loop without it.
+    """
+    held = page.evaluate(f"""(frames) => new Promise((done) => {{
+        let left = frames;
+        const holds = () => {{ try {{ return Boolean({condition}); }} catch (e) {{ return false; }} }};
+        const check = () => (holds() ? done(true) : --left <= 0 ? done(false) : requestAnimationFrame(check));
+        check();
+    }})""", frames)
+    assert held, f"{condition} did not hold within {frames} frames"
+
+
 def test_touch_moves_the_light_and_pinch_zooms(viewer_url, browser):
     url, _, _ = viewer_url
     context = browser.new_context(viewport={"width": 480, "height": 400}, device_scale_factor=1, has_touch=True)
     page = context.new_page()
     page.goto(url)
-    page.wait_for_function("window.rtiViewer !== undefined")
+    _wait_in_page(page, "window.rtiViewer !== undefined")
     page.evaluate("window.rtiViewer.ready")
     cdp = context.new_cdp_session(page)
     box = page.locator("#rti-canvas").bounding_box()
@@ -156,6 +175,8 @@ def test_touch_moves_the_light_and_pinch_zooms(viewer_url, browser):
         cdp.send("Input.dispatchTouchEvent", {
             "type": kind, "touchPoints": [{"x": x, "y": y, "id": i} for i, (x, y) in enumerate(points)]})
 
+    # The image's centre is the viewer's, not a panel's (the mode panel is one row on a phone).
+    assert page.evaluate(f"document.elementFromPoint({cx}, {cy}).id") == "rti-canvas"
     touch("touchStart", (cx, cy))
     touch("touchMove", (cx - 0.25 * radius, cy - 0.25 * radius))
     touch("touchMove", (cx - 0.5 * radius, cy - 0.3 * radius))
