@@ -28,6 +28,8 @@ Examples
 
 from __future__ import annotations
 
+import time
+
 from collections.abc import Callable
 
 from dome.errors import CaptureError, DomeConnectionError, DomeDisconnectedError
@@ -70,9 +72,15 @@ class LinkRecovery:
 
         A dome that stays away longer than ``reconnect_timeout_s`` ends the run (resumable).
         """
+        patience = self.settings.reconnect_timeout_s
+        started = time.monotonic()
         while True:
             self.counts["recoveries"] += 1
             self._journal.append("link-error", error=type(exc).__name__, message=str(exc))
+            if time.monotonic() - started > patience:
+                # gone longer than the patience, whatever each try saw (a starved machine can
+                # see timeouts where a quiet one sees the port vanish): final, as documented
+                raise DomeDisconnectedError(f"{exc}; gave up after {patience:g} s") from exc
             if self.counts["recoveries"] > self.settings.max_recoveries:
                 raise CaptureError(f"gave up after {self.settings.max_recoveries} link "
                                    f"recoveries: {exc}") from exc

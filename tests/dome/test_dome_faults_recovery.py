@@ -71,10 +71,12 @@ def test_a_port_gone_for_longer_than_the_patience_is_final(tmp_path):
         host = Host(dome, folder)
         host.settings = CaptureSettings(reconnect_timeout_s=0.3)
         sim.unplug(3600)
-        with pytest.raises(DomeDisconnectedError, match="gave up after 0.3 s"):
-            host._keepalive()
-        host._journal.close()
-        sim.replug()
+        try:
+            with pytest.raises(DomeDisconnectedError, match="gave up after 0.3 s"):
+                host._keepalive()
+        finally:
+            host._journal.close()
+            sim.replug()
 
 
 def first_tries(log):
