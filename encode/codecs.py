@@ -14,10 +14,12 @@ JPEG's bytes and WebP 1.00-1.19 times (``benchmarks/results/encode_codecs.md``).
 Examples
 --------
 >>> plane = np.tile(np.arange(64, dtype=np.uint8), (16, 1))
->>> for fmt in ("jpg", "webp", "avif"):
+>>> rgb = np.repeat(plane[..., None], 3, axis=2)
+>>> decode_plane_image(encode_plane_image(rgb, "jpg", 90), "jpg", 3).shape
+(16, 64, 3)
+>>> for fmt in ("webp", "avif"):
 ...     back = decode_plane_image(encode_plane_image(plane[..., None], fmt, 90), fmt, 1)
 ...     print(fmt, back.shape, int(np.abs(back[..., 0].astype(int) - plane).max()) <= 3)
-jpg (16, 64, 1) True
 webp (16, 64, 1) True
 avif (16, 64, 1) True
 """

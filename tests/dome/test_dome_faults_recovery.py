@@ -17,6 +17,7 @@ from dome.schedule import FaultSchedule
 from dome.session import Journal, new_session, read_journal
 from dome.settings import CaptureSettings
 from dome.simulator import Simulator
+from dome.testing import wait_until
 
 #: Resends before a timeout error: a starved simulator thread still answers within them.
 RETRIES = 50
@@ -71,6 +72,7 @@ def test_a_port_gone_for_longer_than_the_patience_is_final(tmp_path):
         host = Host(dome, folder)
         host.settings = CaptureSettings(reconnect_timeout_s=0.3)
         sim.unplug(3600)
+        wait_until(lambda: not sim.plugged, what="the simulator to pull the cable")  # its thread does it
         try:
             with pytest.raises(DomeDisconnectedError, match="gave up after 0.3 s"):
                 host._keepalive()

@@ -135,4 +135,7 @@ def test_the_wheel_zooms_in_proportion_and_about_the_pointer(viewer_url, page, g
 def test_the_index_shows_its_thumbnails_with_the_page(viewer_url, site, page):
     page.goto(site[1] + "index.html")  # waits for the load event
     images = page.evaluate("[...document.images].map(i => [i.loading, i.complete, i.naturalWidth])")
-    assert images and all(loading == "eager" and complete and w > 0 for loading, complete, w in images), images
+    # The first thumbnails (those a visitor sees at once) load with the page; a longer list may
+    # load the rest lazily (the session's site holds every test's objects).
+    first = images[:12]
+    assert first and all(loading == "eager" and complete and w > 0 for loading, complete, w in first), images
