@@ -11,12 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from encode.bundle import Bundle, BundleInfo, jpeg_count, read_bundle, write_bundle
-from encode.quantise import coefficient_range, quantise_planes, scale_bias
+from encode.bundle import Bundle, BundleInfo, read_bundle, write_bundle
 from encode.render import render
 from publish.site import publish_bundle
 
-from .conftest import build_bundle, dome
+from .conftest import _quantise, build_bundle, dome
 
 pytestmark = pytest.mark.browser
 
@@ -44,14 +43,6 @@ def unit(v, fallback=(0.0, 0.0, 1.0)):
 
 def decode_normals(u8):
     return unit(u8.astype(float) / 255 * 2 - 1)
-
-
-def _quantise(coeffs):
-    lo, hi = coefficient_range(coeffs.reshape(-1, coeffs.shape[-1]), quantile=1.0)
-    scale, bias = scale_bias(lo, hi)
-    planes = np.zeros(coeffs.shape[:2] + (3 * jpeg_count(coeffs.shape[-1]),), np.uint8)
-    planes[..., : coeffs.shape[-1]] = quantise_planes(coeffs, scale, bias)
-    return planes, scale, bias
 
 
 def ptm_bundle(space, normals_u8):
