@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-import cv2  # noqa: F401 (doctest)
+import cv2
 import numpy as np
 
 from encode.bundle import Bundle
@@ -150,8 +150,8 @@ def image_loader(bundle: Bundle, paths: Sequence[os.PathLike | str]) -> Callable
     Read in the input space the bundle records (``srgb`` or ``linear``; else ``auto``), and
     linearised when the bundle's colour profile is linear ``RGB``: the values of
     :func:`encode.images.read_image`. 8- and 16-bit samples go through a table of every
-    stored value, made once (a 16-bit frame's sRGB curve costs ten times its decoding);
-    ``load`` may be called from several threads.
+    stored value, made once (a 16-bit frame's sRGB curve costs ten times its decoding; 8-bit
+    ones are looked up with ``cv2.LUT``); ``load`` may be called from several threads.
 
     Examples
     --------
@@ -178,6 +178,8 @@ def image_loader(bundle: Bundle, paths: Sequence[os.PathLike | str]) -> Callable
         if table is None:  # two threads may both make it: the same table
             every = np.arange(np.iinfo(stored.dtype).max + 1, dtype=stored.dtype)
             table = tables.setdefault(stored.dtype, _display_values(every, space, linear))
+        if stored.dtype == np.uint8:
+            return cv2.LUT(stored, table)  # the same values as np.take, three times faster
         return np.take(table, stored)
 
     return load

@@ -35,7 +35,7 @@ SSIM_SIGMA = 1.5
 SSIM_K1 = 0.01
 SSIM_K2 = 0.03
 #: Values (rows × width × channels) of the SSIM map computed at a time.
-SSIM_STRIP_VALUES = 1 << 17
+SSIM_STRIP_VALUES = 1 << 18
 
 
 def _pair(reference, test) -> tuple[np.ndarray, np.ndarray]:
@@ -79,81 +79,174 @@ def _psnr(a: np.ndarray, b: np.ndarray, peak: float) -> float:
     return 10.0 * math.log10(peak * peak / mse)
 
 
-#: The window's 1-D Gaussian, float64: the one ``cv2.GaussianBlur`` makes for (11, 11) and σ 1.5.
-_KERNEL = cv2.getGaussianKernel(SSIM_WINDOW, SSIM_SIGMA, cv2.CV_64F)
+def _window_kernel() -> np.ndarray:
+    """The window's 1-D Gaussian in float32, its taps summing to 1 as closely as float32 allows.
+
+    ``cv2.getGaussianKernel(11, 1.5)`` in float64, rounded to float32, with the rounding's
+    total error (about 1e-8) taken off the centre tap: a window that sums to 1 ± 1e-7 moves the
+    mean SSIM of a dark or bright image by up to 1e-5.
+
+    Examples
+    --------
+    >>> k = _window_kernel()
+    >>> k.dtype, k.shape, abs(float(k.astype(np.float64).sum()) - 1.0) < 1e-8
+    (dtype('float32'), (11, 1), True)
+    """
+    exact = cv2.getGaussianKernel(SSIM_WINDOW, SSIM_SIGMA, cv2.CV_64F)
+    exact /= exact.sum()
+    kernel = exact.astype(np.float32)
+    centre = SSIM_WINDOW // 2
+    kernel[centre] += np.float32(1.0 - kernel.astype(np.float64).sum())
+    return kernel
+
+
+#: The SSIM window's 1-D Gaussian (:func:`_window_kernel`).
+_KERNEL = _window_kernel()
 
 
 def _blur(x: np.ndarray) -> np.ndarray:
-    """The SSIM window over each channel: ``cv2.GaussianBlur``'s values, without making its kernel
-    again on every call (OpenCV filters every channel alike)."""
-    return cv2.sepFilter2D(x, cv2.CV_64F, _KERNEL, _KERNEL, borderType=cv2.BORDER_REFLECT)
+    """The SSIM window over each channel of a float32 image (OpenCV filters every channel
+    alike), in float32: the separable Gaussian ``cv2.GaussianBlur`` makes for (11, 11) and
+    σ 1.5, without making its kernel again on every call."""
+    return cv2.sepFilter2D(x, cv2.CV_32F, _KERNEL, _KERNEL, borderType=cv2.BORDER_REFLECT)
+
+
+def _centred(x: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """``x − shift`` as a new float32 array (the blurs' input, and their scratch)."""
+    return np.subtract(x, shift, dtype=np.float32)
+
+
+def _channel_means(x: np.ndarray) -> np.ndarray:
+    """The mean of each channel of a (rows, cols[, C]) image, as one float32 row of shape
+    (cols[, C]): numpy broadcasts a whole row in one contiguous loop, ten times faster than a
+    (C,) vector (an inner loop of 3).
+
+    Examples
+    --------
+    >>> _channel_means(np.dstack([np.ones((2, 3)), np.zeros((2, 3))])).tolist()
+    [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]]
+    """
+    means = (_channel_sums(x) / (x.shape[0] * x.shape[1])).astype(np.float32)
+    return np.ascontiguousarray(np.broadcast_to(means, x.shape[1:]))
 
 
 def _ssim_map(a: np.ndarray, b: np.ndarray, peak: float, crop: int = 0) -> np.ndarray:
-    """The SSIM map of two float64 (rows, cols, C) images, less ``crop`` rows at top and bottom.
+    """The float32 SSIM map of two (rows, cols, C) images, less ``crop`` rows at top and bottom.
 
     Wang et al.'s formula with the two variances blurred as one sum, ``σa² + σb² =
-    G(a² + b²) − μa² − μb²`` (four blurs, not five). Float64 throughout: float32 blurs are
-    three times faster but their kernel sums to 1 ± 1e-7, which moves the mean SSIM of a
-    dark or bright image by up to 1e-5.
+    G(a² + b²) − μa² − μb²`` (four blurs, not five), in float32 (blurs three times faster than
+    float64, and half the memory traffic). The statistics are taken of each image less its
+    own mean over the strip, per channel: variances and covariance do not change, and the
+    squares stay small, so that their float32 rounding (relative 6e-8, against C2 = 58.5 in
+    the difference ``G(a²) − μa²``) stays far below the 1e-4 the figures must keep (a constant
+    image is exact); the means get the shift back for the luminance term. Against the float64
+    formula the mean SSIM of a photograph moves by about 1e-7 (1e-6 at most, for dark or
+    bright ones; ``tests/encode/test_encode_quality_ssim.py``).
     """
-    c1 = (SSIM_K1 * peak) ** 2
-    c2 = (SSIM_K2 * peak) ** 2
-    inner = slice(crop, -crop) if crop else slice(None)
-    mu_a, mu_b = _blur(a)[inner], _blur(b)[inner]
+    c1 = np.float32((SSIM_K1 * peak) ** 2)
+    c2 = np.float32((SSIM_K2 * peak) ** 2)
+    inner = slice(crop, -crop) if crop else slice(None)  # whole rows: contiguous, fast
+    shift_a, shift_b = _channel_means(a), _channel_means(b)
+    a = _centred(a, shift_a)
+    b = _centred(b, shift_b)
+    mu_a, mu_b = _blur(a)[inner], _blur(b)[inner]  # the centred means
+    products = np.multiply(a, b)
+    a *= a
+    b *= b
+    a += b
+    var_sum = _blur(a)[inner]
+    cov = _blur(products)[inner]
+    cov -= mu_a * mu_b
+    squares = mu_a * mu_a
+    squares += mu_b * mu_b
+    var_sum -= squares  # σa² + σb²: symmetric in a and b, and 2·cov exactly when a is b
+    mu_a += shift_a
+    mu_b += shift_b  # the means
     mu_ab = mu_a * mu_b
     mu_a *= mu_a
     mu_b *= mu_b
     mu_a += mu_b  # μa² + μb²
-    squares = a * a
-    squares += b * b
-    var_sum = _blur(squares)[inner] - mu_a
-    cov = _blur(a * b)[inner] - mu_ab
-    num = (2 * mu_ab + c1) * (2 * cov + c2)
+    mu_ab *= 2
+    mu_ab += c1
+    cov *= 2
+    cov += c2
+    mu_ab *= cov  # the numerator
     mu_a += c1
     var_sum += c2
-    mu_a *= var_sum
-    num /= mu_a
-    return num
+    mu_a *= var_sum  # the denominator
+    mu_ab /= mu_a
+    return mu_ab
 
 
 def _ssim_channels(a: np.ndarray, b: np.ndarray, peak: float) -> np.ndarray:
-    """The mean SSIM of each channel of two (H, W, C) float images: shape (C,) (or () for (H, W)).
+    """The mean SSIM of each channel of two (H, W, C) images: shape (C,) (or () for (H, W)).
 
     Only the windows that lie inside the image count (when it is larger than a window both
-    ways). The map is computed in float64 strips of about :data:`SSIM_STRIP_VALUES` values,
+    ways). The map is computed in float32 strips of about :data:`SSIM_STRIP_VALUES` values,
     each read with half a window more rows above and below: every blurred value is the one a
-    blur of the whole image gives, so the result is that of one map over the whole image to
-    about 1e-15; the strip stays in the processor's cache (about twice as fast as whole
-    planes), and memory stays at a strip whatever the image size.
+    blur of the whole image gives, so the result is that of one map over the whole image (to
+    float32 rounding); the strip stays in the processor's cache (about twice as fast as whole
+    planes), and memory stays at a strip whatever the image size. The strips' sums add up in
+    float64.
     """
+    if a.ndim == 3 and a.shape[2] == 1:  # OpenCV's filters return one channel as (rows, cols)
+        return _ssim_channels(a[..., 0], b[..., 0], peak).reshape(1)
     height, width = a.shape[:2]
     pad = SSIM_WINDOW // 2
     if height <= 2 * pad or width <= 2 * pad:
-        return _ssim_map(_float64(a), _float64(b), peak).mean(axis=(0, 1))
+        return _ssim_map(a, b, peak).mean(axis=(0, 1), dtype=np.float64)
     rows = max(16, SSIM_STRIP_VALUES // (a[0].size))
     total = np.zeros(a.shape[2:])
     for top in range(pad, height - pad, rows):
         bottom = min(height - pad, top + rows)
         block = slice(top - pad, bottom + pad)
-        strip = _ssim_map(_float64(a[block]), _float64(b[block]), peak, crop=pad)
-        total += strip.sum(axis=0)[pad:-pad].sum(axis=0)
+        strip = _ssim_map(a[block], b[block], peak, crop=pad)
+        total += _channel_sums(strip[:, pad:-pad])
     return total / ((height - 2 * pad) * (width - 2 * pad))
 
 
-def _float64(x: np.ndarray) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64)
+def _channel_sums(x: np.ndarray) -> np.ndarray:
+    """The float64 sum of each channel of a float32 (rows, cols[, C]) array (a view will do).
+
+    ``cv2.sumElems`` (double accumulators, up to 4 channels) is ten times faster than numpy's
+    float64 sum over two axes of a view; more channels take numpy's.
+
+    Examples
+    --------
+    >>> _channel_sums(np.ones((3, 4, 2), np.float32)).tolist()
+    [12.0, 12.0]
+    """
+    channels = x.shape[2] if x.ndim == 3 else 0
+    if channels <= 4:
+        sums = cv2.sumElems(x)
+        return np.array(sums[:channels] if channels else sums[0], dtype=np.float64)
+    return x.sum(axis=0, dtype=np.float64).sum(axis=0)
 
 
 def _squared_error(a: np.ndarray, b: np.ndarray) -> float:
-    """The mean of ``(a − b)²`` in float64, over strips of :data:`SSIM_STRIP_VALUES` values (a
-    BLAS dot product each, in the cache), for images of any float type."""
-    rows = max(1, SSIM_STRIP_VALUES // max(1, a[0].size))
-    total = 0.0
-    for top in range(0, a.shape[0], rows):
-        d = np.subtract(_float64(a[top:top + rows]), _float64(b[top:top + rows])).ravel()
-        total += float(d @ d)
-    return total / a.size
+    """The mean of ``(a − b)²`` over all values of two images of one shape and float type.
+
+    ``cv2.norm`` (``NORM_L2SQR``) in one pass, accumulated in float64 (no BLAS threads, no
+    float64 copy of the images); equal to numpy's float64 mean to about 1e-15, and 0 exactly
+    for equal images.
+
+    Examples
+    --------
+    >>> round(_squared_error(np.zeros((2, 2, 3), np.float32), np.full((2, 2, 3), 2, np.float32)), 12)
+    4.0
+    """
+    return cv2.norm(a, b, cv2.NORM_L2SQR) / a.size
+
+
+def _absolute_error(a: np.ndarray, b: np.ndarray) -> float:
+    """The mean of ``|a − b|`` over all values, as :func:`_squared_error` (``NORM_L1``).
+
+    Examples
+    --------
+    >>> _absolute_error(np.zeros((2, 2, 3), np.float32), np.full((2, 2, 3), -2, np.float32))
+    2.0
+    """
+    return cv2.norm(a, b, cv2.NORM_L1) / a.size
 
 
 def ssim(reference, test, *, peak: float = 255.0) -> float:
@@ -173,6 +266,12 @@ def ssim(reference, test, *, peak: float = 255.0) -> float:
     -------
     float
         1 for identical images.
+
+    Notes
+    -----
+    The map is computed in float32 strips (:func:`_ssim_map`), with float64 sums: within about
+    1e-7 (1e-6 for dark or bright images) of the same formula in float64, and symmetric in the
+    two images.
 
     References
     ----------
@@ -337,7 +436,7 @@ def evaluate_bundle(
                 f"{label}: has shape {image.shape}, the bundle is {info.width}x{info.height} RGB"
             )
         shown = _shown(render(bundle, ell[i], rbf_kernel=rbf_kernel))
-        # float32 both: the measures take float64 strips of them, in the cache
+        # float32 both: the measures work on them in place, float64 only in their sums
         rows[i] = {
             "index": i,
             "name": None if names is None else str(names[i]),
@@ -345,7 +444,7 @@ def evaluate_bundle(
             "held_out": i in held,
             "psnr": _psnr(image, shown, 255.0),
             "ssim": float(np.mean(_ssim_channels(image, shown, 255.0))),
-            "mae": float(np.mean(np.abs(image - shown))),
+            "mae": _absolute_error(image, shown),
         }
 
     done = [0]

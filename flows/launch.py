@@ -40,6 +40,7 @@ __all__ = [
     "add_settings_options",
     "ask_on_terminal",
     "begin_prefect",
+    "preload",
     "check_api_url",
     "runner_choice",
     "say",
@@ -247,7 +248,9 @@ def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tu
     """Make sure the Prefect API answers; return ``(runtime, seconds of Prefect start-up)``.
 
     The seconds run from ``since`` (the time :func:`begin_prefect` returned), or from now: the
-    local server's boot, importing Prefect, and the ``dome`` concurrency limit.
+    local server's boot, importing Prefect, and the ``dome`` concurrency limit. What the
+    command looks up next (:data:`PRELOAD`) is imported during the server's boot, so that the
+    wait hides it.
 
     Raises
     ------
@@ -264,7 +267,7 @@ def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tu
     spinner, _SPINNER = _SPINNER, None
     try:
         rt = runtime.configure()
-        runtime.start_api()
+        runtime.start_api(prepare=lambda: preload(_command(args)))
     except BaseException:
         if spinner is not None:
             spinner.stop()
@@ -274,6 +277,39 @@ def start_prefect(args: argparse.Namespace, *, since: float | None = None) -> tu
         where = "local API" if rt.local else "API"
         spinner.stop(f"rtiflow {_command(args)}: Prefect's {where} answers ({seconds:.1f} s)")
     return rt, seconds
+
+
+#: What each command looks up once Prefect answers, as ``module`` or ``module:name`` (a flow
+#: object of :mod:`flows.deferred`, made on lookup). :func:`start_prefect` imports them while
+#: the local server boots: about 2 s of imports and flow objects that otherwise came after it.
+PRELOAD = {
+    "demo": ("flows.bars", "flows.dask", "flows.operator", "flows.tasks", "flows.capture_flow:capture_session"),
+    "batch": ("flows.bars", "flows.dask", "flows.tasks", "flows.batch:process_pending"),
+    "recalibrate": ("flows.lightchange", "flows.recalibrate:recalibrate"),
+}
+
+
+def preload(command: str) -> list[str]:
+    """Import what ``command`` will look up once Prefect answers (:data:`PRELOAD`); return it.
+
+    Call it once Prefect's settings are prepared (:func:`begin_prefect`): the flow modules
+    import Prefect. An unknown command preloads nothing.
+
+    Examples
+    --------
+    >>> preload("evaluate")
+    []
+    """
+    import importlib
+
+    done = []
+    for item in PRELOAD.get(command, ()):
+        module, _, name = item.partition(":")
+        loaded = importlib.import_module(module)
+        if name:
+            getattr(loaded, name)
+        done.append(item)
+    return done
 
 
 def _command(args: argparse.Namespace) -> str:

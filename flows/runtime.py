@@ -11,10 +11,14 @@ their Prefect objects on first use (:mod:`flows.deferred`). :func:`configure`:
 
 - ``PREFECT_HOME`` points to a folder of the project (``./.rtiflow/prefect`` by default), never
   to the user's ``~/.prefect``; the SQLite database lives there and survives between runs, so
-  only the very first start pays for the database migrations.
+  only the very first start pays for the database migrations, and once a server of the
+  installed Prefect has migrated it (:data:`MIGRATED_MARKER`), later starts skip even the
+  migration check (:func:`is_migrated`).
 - The server is started at once, in the background, so that its start-up (10-20 s on a small
-  machine) overlaps the imports of Prefect and of the libraries; ``PREFECT_API_URL`` is set for
-  this process and for every child (Dask workers, subprocesses), which therefore share it.
+  machine) overlaps the imports of Prefect and of the libraries: :func:`start_api` imports
+  Prefect's client and the command's flow modules before it waits, not after;
+  ``PREFECT_API_URL`` is set for this process and for every child (Dask workers,
+  subprocesses), which therefore share it.
 - The server's own output (uvicorn, SQLite lock warnings of its background services,
   tracebacks at shutdown) goes to ``server.log`` in that folder instead of the terminal, and it
   runs in its own session, so Ctrl-C reaches only rtiflow, which stops it quietly at exit.
@@ -42,7 +46,7 @@ import sys
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,6 +63,8 @@ __all__ = [
     "has_database",
     "export_api_url",
     "is_ephemeral",
+    "is_migrated",
+    "mark_migrated",
     "shutdown",
     "start_api",
 ]
@@ -80,6 +86,9 @@ TELEMETRY_OFF = {
 #: Seconds the local server may take to start: 10-20 s is usual on a small machine; the first
 #: start with an empty home runs the database migrations and can take much longer.
 STARTUP_TIMEOUT_S = 180
+#: Seconds between two health checks of the starting local server (each a local HTTP request
+#: of about a millisecond once it listens; a refused connection costs less).
+HEALTH_POLL_S = 0.05
 #: Seconds :func:`shutdown` waits for Prefect's log and event workers to send what they hold.
 SHUTDOWN_TIMEOUT_S = 10
 
@@ -113,6 +122,8 @@ class PrefectRuntime:
 
 _RUNTIME: PrefectRuntime | None = None
 _SERVER: subprocess.Popen | None = None
+#: True while rtiflow's local server was started to run its migrations (see :func:`is_migrated`).
+_MIGRATING = False
 
 
 def current() -> PrefectRuntime | None:
@@ -223,6 +234,68 @@ def has_database(environ: Mapping[str, str] | None = None) -> bool:
     return (home / "prefect.db").is_file()
 
 
+#: The file beside Prefect's database naming the Prefect version that last brought it up to
+#: date (written once that server answered): with it, later starts skip the migration check.
+MIGRATED_MARKER = "migrated-by-prefect"
+#: The settings that put Prefect's database elsewhere than ``PREFECT_HOME/prefect.db``.
+_DATABASE_URL_SETTINGS = ("PREFECT_API_DATABASE_CONNECTION_URL", "PREFECT_SERVER_DATABASE_CONNECTION_URL")
+
+
+def _prefect_version() -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("prefect")
+    except PackageNotFoundError:
+        return None
+
+
+def is_migrated(home: str | os.PathLike, environ: Mapping[str, str] | None = None) -> bool:
+    """True when ``home``'s database was brought up to date by the installed Prefect.
+
+    That is: the database is ``home/prefect.db`` (no setting names another), it exists, and
+    :data:`MIGRATED_MARKER` beside it names the installed Prefect version. Then the local
+    server can skip its migration check at start (``PREFECT_API_DATABASE_MIGRATE_ON_START``);
+    any other case (a new Prefect, a removed database) migrates as before.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> home = Path(tempfile.mkdtemp())
+    >>> is_migrated(home, {})
+    False
+    >>> _ = (home / "prefect.db").write_bytes(b"")
+    >>> mark_migrated(home)
+    True
+    >>> is_migrated(home, {}), is_migrated(home, {"PREFECT_API_DATABASE_CONNECTION_URL": "sqlite:///x"})
+    (True, False)
+    """
+    environ = os.environ if environ is None else environ
+    if any(environ.get(name) for name in _DATABASE_URL_SETTINGS):
+        return False
+    home = Path(home)
+    version = _prefect_version()
+    try:
+        recorded = (home / MIGRATED_MARKER).read_text(encoding="utf-8").strip()
+    except OSError:
+        return False
+    return version is not None and recorded == version and (home / "prefect.db").is_file()
+
+
+def mark_migrated(home: str | os.PathLike) -> bool:
+    """Record that ``home``'s database is up to date for the installed Prefect; True if written.
+
+    Called once a local server that ran its migrations answers (:func:`start_api`).
+    """
+    version = _prefect_version()
+    if version is None or not (Path(home) / "prefect.db").is_file():
+        return False
+    from formats.durable import write_text
+
+    write_text(Path(home) / MIGRATED_MARKER, version + "\n")
+    return True
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -236,10 +309,15 @@ def _start_local_server(log_path: Path) -> str:
     command = [sys.executable, "-m", "flows.localserver", "--parent", str(os.getpid()),
                "--port", str(port)]
     # No UI, only the services of an ephemeral server; no registration of Prefect's block
-    # types (rtiflow stores no blocks; it is a few seconds of the first start).
-    env = {"PREFECT_API_BLOCKS_REGISTER_ON_START": "false", **os.environ, "PREFECT_UI_ENABLED": "0",
+    # types (rtiflow stores no blocks; it is a few seconds of the first start); no migration
+    # check when this Prefect already migrated the database (alembic's import and its look at
+    # the schema: about half a second of every start on a busy two-core machine).
+    global _MIGRATING
+    skip = {"PREFECT_API_DATABASE_MIGRATE_ON_START": "false"} if is_migrated(log_path.parent) else {}
+    env = {"PREFECT_API_BLOCKS_REGISTER_ON_START": "false", **skip, **os.environ, "PREFECT_UI_ENABLED": "0",
            "PREFECT__SERVER_EPHEMERAL": "1", "PREFECT__SERVER_FINAL": "1"}
     env.pop("PREFECT_API_URL", None)
+    _MIGRATING = env.get("PREFECT_API_DATABASE_MIGRATE_ON_START", "true").lower() not in ("false", "0")
     log = open(log_path, "ab")  # noqa: SIM115 - the child writes to it until it stops
     _SERVER = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                                start_new_session=True)
@@ -302,7 +380,7 @@ def _wait_for_local_server(url: str, timeout_s: float) -> None:
         if time.monotonic() > deadline:
             raise PrefectError(f"the local Prefect server did not answer within {timeout_s:g} s; "
                                f"see {_RUNTIME.log_path if _RUNTIME else 'its log'}")
-        time.sleep(0.1)
+        time.sleep(HEALTH_POLL_S)
 
 
 def is_ephemeral() -> bool:
@@ -343,23 +421,39 @@ def export_api_url() -> str | None:
     return url
 
 
-def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S) -> float:
+def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S, prepare: Callable[[], object] | None = None) -> float:
     """Wait until the API answers (starting Prefect's ephemeral one if needed); return seconds.
 
-    Also makes sure the ``dome`` concurrency limit exists before any flow needs it.
+    While rtiflow's local server boots (10-20 s: its own import of Prefect's server, the app,
+    the database), this process imports Prefect's client and runs ``prepare`` (the command's
+    flow modules, :data:`flows.launch.PRELOAD`): work the command needs anyway, done in the
+    wait instead of after it. Also makes sure the ``dome`` concurrency limit exists before any
+    flow needs it.
+
+    Parameters
+    ----------
+    timeout_s : float
+        Seconds the local server may take to answer, counted from the call.
+    prepare : callable, optional
+        Run once, before the wait (its result is ignored).
 
     Raises
     ------
     PrefectError
         The local server stopped or did not answer in ``timeout_s``, or no API answers.
+    ValueError
+        ``timeout_s`` is not positive.
     """
     if timeout_s <= 0:
         raise ValueError(f"timeout_s must be positive, got {timeout_s}")
     started = time.perf_counter()
-    if _RUNTIME is not None and _RUNTIME.local and _RUNTIME.api_url:
-        _wait_for_local_server(_RUNTIME.api_url, timeout_s)
     from prefect.client.orchestration import get_client
 
+    if prepare is not None:
+        prepare()
+    local = _RUNTIME is not None and _RUNTIME.local and _RUNTIME.api_url
+    if local:
+        _wait_for_local_server(_RUNTIME.api_url, max(timeout_s - (time.perf_counter() - started), 1.0))
     try:
         with get_client(sync_client=True) as client:
             client.hello()
@@ -370,6 +464,8 @@ def start_api(*, timeout_s: float = STARTUP_TIMEOUT_S) -> float:
         raise PrefectError(f"no Prefect API answers at {where}: {exc}") from None
     export_api_url()
     ensure_dome_limit()
+    if local and _MIGRATING and _RUNTIME.home is not None:
+        mark_migrated(_RUNTIME.home)  # the server that answers has migrated the database
     return time.perf_counter() - started
 
 

@@ -74,20 +74,17 @@ def run(args) -> int:
         raise OptionError("--holdout", f"must be an integer >= 2, got {args.holdout}")
     from encode.bundle import read_bundle
     from encode.evaluation import choose_holdout, evaluate_folder, worst_error_map
-    from encode.images import check_images, match_images
+    from encode.images import check_images
     from encode.report import quality_table, write_quality_json, write_report
-    from flows.inputs import find_lp
+    from flows.inputs import lit_stack
     from flows.outputs import check_output_folder
     from flows.progress import progress_bar
-    from formats.lp import horizon_warning, read_lp
 
     bundle = read_bundle(args.bundle)
-    lp_path = args.lp if args.lp is not None else find_lp(args.input_dir)
-    light_file = read_lp(lp_path)
-    below = horizon_warning(light_file, source=str(lp_path))
-    if below:
-        print(f"warning: {below}", file=sys.stderr)
-    matched = match_images(args.input_dir, light_file.names, light_file.vectors, source=str(lp_path))
+    lit = lit_stack(args.input_dir, args.lp)  # the stack as `rtiflow encode` reads it
+    lp_path, matched = lit.lp_path, lit.matched
+    if lit.below:
+        print(f"warning: {lit.below}", file=sys.stderr)
     if matched.note:
         print(f"note: {matched.note}", file=sys.stderr)
     check_images(matched.paths)  # one size, depth and kind, from the headers, before any decoding

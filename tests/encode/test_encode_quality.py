@@ -28,7 +28,7 @@ def test_ssim_of_constant_images_is_the_luminance_term():
     c1 = (0.01 * 255) ** 2
     expected = (2 * a * b + c1) / (a * a + b * b + c1)
     value = ssim(np.full((30, 30, 3), a), np.full((30, 30, 3), b))
-    assert value == pytest.approx(expected, rel=1e-9)
+    assert value == pytest.approx(expected, rel=1e-6)  # float32 arithmetic
 
 
 def _reference_ssim(x, y, peak=255.0):
@@ -57,8 +57,8 @@ def test_ssim_matches_an_independent_implementation():
     value = ssim(x, y)
     assert value == pytest.approx(_reference_ssim(x, y), abs=1e-6)
     assert 0.2 < value < 0.99
-    assert ssim(y, x) == pytest.approx(value, abs=1e-12)
-    assert ssim(x, x) == pytest.approx(1.0)
+    assert ssim(y, x) == value
+    assert ssim(x, x) == 1.0
     # worse noise, lower SSIM
     assert ssim(x, np.clip(x + rng.normal(0, 40, x.shape), 0, 255)) < value
 
@@ -76,13 +76,13 @@ def test_shown_values_are_those_of_to_uint8():
 
 
 def test_ssim_in_strips_is_ssim_of_the_whole_image():
-    """Strips with half a window of margin give the map of the whole image (to rounding)."""
+    """Strips with half a window of margin give the map of the whole image (to float32 rounding)."""
     import cv2
 
     from encode import quality
 
     rng = np.random.default_rng(4)
-    x = gaussian_filter(rng.uniform(0, 255, (203, 700, 3)), (1.0, 1.0, 0))
+    x = gaussian_filter(rng.uniform(0, 255, (403, 700, 3)), (1.0, 1.0, 0))
     y = np.clip(x + rng.normal(0, 12, x.shape), 0, 255).round()
 
     def whole(a, b):  # the formula on whole planes, one channel at a time
@@ -97,10 +97,10 @@ def test_ssim_in_strips_is_ssim_of_the_whole_image():
             out.append(m[5:-5, 5:-5].mean())
         return float(np.mean(out))
 
-    assert quality.SSIM_STRIP_VALUES // (700 * 3) < (203 - 10) // 3  # several strips
-    assert ssim(x, y) == pytest.approx(whole(x, y), abs=1e-12)
-    assert ssim(x[..., 0], y[..., 0]) == pytest.approx(ssim(x[..., :1], y[..., :1]), abs=1e-12)
-    assert ssim(x, x) == pytest.approx(1.0, abs=1e-12)
+    assert quality.SSIM_STRIP_VALUES // (700 * 3) < (403 - 10) // 3  # several strips
+    assert ssim(x, y) == pytest.approx(whole(x, y), abs=1e-6)
+    assert ssim(x[..., 0], y[..., 0]) == pytest.approx(ssim(x[..., :1], y[..., :1]), abs=1e-9)
+    assert ssim(x, x) == 1.0
 
 
 def _case_images(case, lights):
