@@ -39,9 +39,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from encode.codecs import decode_plane_image, write_plane_image
+from encode.codecs import STRIP_PIXELS, STRIP_ROWS, decode_plane_image, write_jpeg_strips, write_plane_image
 from encode.errors import BundleError
 from formats.bundle import NORMALS_FILE, PCA_TYPES, TYPES, Bundle, BundleInfo, check_info, check_planes, jpeg_count
+from formats.deepzoom import PyramidWriter
 from formats.durable import staged_folder
 from formats.images import read_header, read_image
 from formats.info_json import bundle_folder, format_info, parse_info
@@ -79,7 +80,7 @@ def writer_threads(width: int, height: int) -> int:
     return 2 if 2 * _BYTES_PER_PIXEL * width * height <= WRITER_MEMORY else 1
 
 
-def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
+def write_bundle(path, bundle: Bundle, *, overwrite: bool = False, tile_size: int | None = None) -> Path:
     """Write ``bundle`` to the folder ``path`` atomically and return the folder.
 
     The files are written into a temporary folder beside ``path`` and renamed into place, so a
@@ -94,6 +95,11 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
         Info and planes; checked before anything is written.
     overwrite : bool, optional
         Replace an existing folder at ``path``.
+    tile_size : int, optional
+        Write every plane image (and the normals) as a DeepZoom pyramid of tiles of this side,
+        straight from the planes (:class:`formats.deepzoom.PyramidWriter`), instead of flat
+        images: ``plane_N.dzi`` + ``plane_N_files/``, the layout publish and the viewer load
+        tile by tile. JPEG planes only.
 
     Returns
     -------
@@ -120,6 +126,8 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
     """
     check_info(bundle.info)
     check_planes(bundle)
+    if tile_size is not None and bundle.info.format != "jpg":
+        raise BundleError(f"{path}: DeepZoom tiles hold JPEG planes only, not {bundle.info.format}")
     text = format_info(bundle.info)
     target = Path(path)
     if target.exists() and not overwrite:
@@ -132,8 +140,11 @@ def write_bundle(path, bundle: Bundle, *, overwrite: bool = False) -> Path:
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         with staged_folder(target, overwrite=overwrite) as temp:
-            _write_planes(temp, bundle)
-            if bundle.normals is not None:
+            if tile_size is not None:
+                _write_pyramids(temp, bundle, tile_size)
+            else:
+                _write_planes(temp, bundle)
+            if bundle.normals is not None and tile_size is None:
                 Image.fromarray(np.ascontiguousarray(bundle.normals), "RGB").save(temp / NORMALS_FILE, format="PNG")
             (temp / "info.json").write_text(text, encoding="utf-8")
     except OSError as exc:
@@ -162,24 +173,74 @@ def plane_qualities(info: BundleInfo) -> list[int]:
     return [int(info.quality)] * count
 
 
+def _plane_rows(planes, r0: int, r1: int, first: int, last: int) -> np.ndarray:
+    """Rows ``r0:r1`` of channels ``first:last`` of an ndarray or a :class:`PlaneFile`."""
+    return np.ascontiguousarray(planes[r0:r1, :, first:last])
+
+
+def _whole_plane(planes, first: int, last: int) -> np.ndarray:
+    """Channels ``first:last`` of all rows, read in bands (a :class:`PlaneFile` is read a band at a time)."""
+    if isinstance(planes, np.ndarray):
+        return planes[..., first:last]
+    height, width = planes.shape[:2]
+    out = np.empty((height, width, last - first), np.uint8)
+    step = max(1, (16 << 20) // max(1, width * planes.shape[2]))
+    for r0 in range(0, height, step):
+        out[r0 : r0 + step] = planes[r0 : r0 + step, :, first:last]
+    return out
+
+
 def _write_planes(folder: Path, bundle: Bundle) -> None:
-    """Write the bundle's plane images into ``folder``, two at a time when memory allows."""
+    """Write the bundle's plane images into ``folder``, two at a time when memory allows.
+
+    A JPEG plane image above :data:`encode.codecs.STRIP_PIXELS` is coded strip by strip
+    (:func:`encode.codecs.write_jpeg_strips`), reading its rows as it goes: the memory is a
+    strip's, whatever the image's size.
+    """
     # Pillow releases the GIL while it encodes: two planes at a time use both cores, when
     # their working memory fits the writer's budget.
     buffers = threading.local()  # one RGBX buffer per writer thread, reused plane after plane
     info = bundle.info
     qualities = plane_qualities(info)
     images = info.images
+    strips = info.format == "jpg" and info.width * info.height > STRIP_PIXELS
+    keep_rgb = info.colorspace != "rgb"
 
     def save(k: int) -> None:
         name, channels = images[k]
+        first, last = channels[0], channels[-1] + 1
+        if strips:
+            write_jpeg_strips(folder / name, lambda r0, r1: _plane_rows(bundle.planes, r0, r1, first, last),
+                              info.height, info.width, qualities[k], keep_rgb=keep_rgb)
+            return
         if info.format == "jpg" and getattr(buffers, "rgbx", None) is None:
             buffers.rgbx = np.empty((info.height, info.width, 4), np.uint8)
-        write_plane_image(folder / name, bundle.planes[..., channels[0] : channels[-1] + 1], info.format,
-                          qualities[k], keep_rgb=info.colorspace != "rgb", rgbx=getattr(buffers, "rgbx", None))
+        write_plane_image(folder / name, _whole_plane(bundle.planes, first, last), info.format,
+                          qualities[k], keep_rgb=keep_rgb, rgbx=getattr(buffers, "rgbx", None))
 
-    with ThreadPoolExecutor(max_workers=writer_threads(info.width, info.height)) as pool:
+    threads = 2 if strips else writer_threads(info.width, info.height)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
         for saving in [pool.submit(save, k) for k in range(len(images))]:
+            saving.result()
+
+
+def _write_pyramids(folder: Path, bundle: Bundle, tile_size: int) -> None:
+    """Write each plane image (and the normals) as a DeepZoom pyramid, two at a time, fed by strips."""
+    info = bundle.info
+    qualities = plane_qualities(info)
+    jobs = [(name.rsplit(".", 1)[0], bundle.planes, channels[0], channels[-1] + 1, qualities[k])
+            for k, (name, channels) in enumerate(info.images)]
+    if bundle.normals is not None:
+        jobs.append((NORMALS_FILE.rsplit(".", 1)[0], bundle.normals, 0, 3, max(qualities)))
+
+    def save(job) -> None:
+        name, source, first, last, quality = job
+        with PyramidWriter(folder, name, info.width, info.height, tile_size=tile_size, quality=quality) as pyramid:
+            for r0 in range(0, info.height, STRIP_ROWS):
+                pyramid.feed(_plane_rows(source, r0, min(info.height, r0 + STRIP_ROWS), first, last))
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for saving in [pool.submit(save, job) for job in jobs]:
             saving.result()
 
 
@@ -217,6 +278,9 @@ def _load_plane(path: Path, info: BundleInfo) -> np.ndarray:
     another size is refused before it is decoded.
     """
     if not path.is_file():
+        if path.with_suffix(".dzi").is_file():
+            raise BundleError(f"{path.with_suffix('.dzi')}: a DeepZoom bundle (encode --tiles); this command "
+                              "reads flat bundles: encode without --tiles, or publish this one")
         raise BundleError(f"{path}: missing plane image")
     header = read_header(path, error=BundleError)
     if header is not None and (header.width, header.height) != (info.width, info.height):

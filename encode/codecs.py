@@ -131,3 +131,77 @@ def decode_plane_image(source, fmt: str, channels: int) -> np.ndarray:
             grey = image if image.mode == "L" else image.convert("RGB").getchannel("R")
             return np.asarray(grey, dtype=np.uint8)[..., None]
         return np.asarray(image.convert("RGB") if image.mode != "RGB" else image, dtype=np.uint8)
+
+
+#: Plane images above this many pixels are written as JPEG strips (:func:`write_jpeg_strips`).
+STRIP_PIXELS = 4 << 20
+#: Rows of one strip: a multiple of 64, eight 8-row MCU rows, so restart numbers line up.
+STRIP_ROWS = 256
+
+
+def _segments(data: bytes) -> tuple[int, int]:
+    """Where a baseline JPEG's SOF0 segment and its entropy-coded data start (byte offsets)."""
+    at, sof = 2, -1
+    while True:
+        if data[at] != 0xFF:
+            raise ValueError("not a JPEG marker sequence")
+        marker, length = data[at + 1], int.from_bytes(data[at + 2 : at + 4], "big")
+        if marker == 0xC0:
+            sof = at
+        if marker == 0xDA:
+            return sof, at + 2 + length
+        at += 2 + length
+
+
+def write_jpeg_strips(path, read_rows, height: int, width: int, quality: int, *, keep_rgb: bool = True) -> None:
+    """Write an (H, W, 3) plane image as one baseline JPEG, coded strip by strip.
+
+    libjpeg's optimised Huffman tables need every DCT coefficient of the image at once (6 bytes a
+    pixel, more than the plane itself), so a large plane is coded here instead with libjpeg's
+    standard tables and a restart marker after every row of 8×8 blocks: each strip of
+    :data:`STRIP_ROWS` rows is an independent JPEG, and their entropy-coded data, joined with the
+    restart marker that falls between them, is the whole image's. The quantised coefficients are
+    those of :func:`write_plane_image`, so the decoded pixels are identical; the file is about
+    1 % larger (the standard tables; RealRTI planes, quality 90).
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.jpg`` to write.
+    read_rows : callable(r0, r1) -> ndarray of shape (r1 - r0, W, 3), uint8
+        The plane image's rows.
+    height, width : int
+    quality : int
+    keep_rgb : bool
+        Store R, G, B as they are (Adobe transform 0) instead of as YCbCr.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> plane = np.tile(np.arange(300, dtype=np.uint8)[:, None, None], (1, 64, 3))
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "p.jpg"
+    >>> write_jpeg_strips(path, lambda r0, r1: plane[r0:r1], 300, 64, 90)
+    >>> whole = decode_plane_image(encode_plane_image(plane, "jpg", 90), "jpg", 3)
+    >>> bool((decode_plane_image(path, "jpg", 3) == whole).all())
+    True
+    """
+    rgbx = np.empty((min(STRIP_ROWS, height), width, 4), np.uint8)
+    with open(path, "wb") as out:
+        for r0 in range(0, height, STRIP_ROWS):
+            r1 = min(height, r0 + STRIP_ROWS)
+            strip = rgbx[: r1 - r0]
+            strip[..., :3] = read_rows(r0, r1)
+            buffer = io.BytesIO()
+            image = Image.frombuffer("RGBX", (width, r1 - r0), strip, "raw", "RGBX", 0, 1)
+            image.save(buffer, format="JPEG", quality=int(quality), subsampling=0, optimize=False,
+                       keep_rgb=keep_rgb, restart_marker_rows=1)
+            data = buffer.getvalue()
+            sof, scan = _segments(data)
+            if r0 == 0:
+                head = bytearray(data[:scan])
+                head[sof + 5 : sof + 7] = int(height).to_bytes(2, "big")
+                out.write(head)
+            else:
+                out.write(b"\xff\xd7")  # the restart marker after the previous strip's last block row
+            out.write(data[scan:-2])  # the entropy-coded data, without the end-of-image marker
+        out.write(b"\xff\xd9")

@@ -10,8 +10,12 @@
    (OpenBLAS held to one thread from step 3 on, for the process: the workers are the
    parallelism, see :func:`encode.fit.one_blas_thread`).
 
-Peak memory is the planes being written, the sample and a few bands, whatever the image size;
-the stack file lives in a temporary folder that is removed at the end, success or not.
+Images above :data:`formats.bands.WHOLE_DECODE_BYTES` are decoded band by band, the planes
+go to a disk-backed :class:`formats.planefile.PlaneFile`, and large JPEG plane images are coded
+strip by strip (:func:`encode.codecs.write_jpeg_strips`): the peak memory of
+:func:`encode_folder_to` is the sample, a few bands per worker and a strip per writer, whatever
+the image's size. The stack and plane files live in a temporary folder that is removed at the
+end, success or not.
 
 Examples
 --------
@@ -33,9 +37,9 @@ from PIL import Image
 
 from encode.bundle import Bundle, BundleInfo, jpeg_count, write_bundle
 from encode.errors import InputError
-from encode.fit import one_blas_thread, quantised_band
+from encode.fit import one_blas_thread
 from encode.fit_bases import fit_method
-from encode.images import check_images, read_image_uint8
+from encode.images import check_images
 from encode.nearlight import GRID as NEAR_GRID
 from encode.nearlight import NearLights, correct_stack
 from encode.normals import normal_maps_from_stack, normals_to_rgb8
@@ -48,11 +52,14 @@ from encode.options import (
     parse_sample_budget,
 )
 from encode.ratecontrol import RateChoice, choose_rate
+from encode.remote import PlanesFile, StackFile, band_groups, decode_image, project_bands, run_tasks
 from encode.render import render
 from encode.stack import PixelStack, band_rows_for, run_parallel
+from formats.bands import decodes_whole, release_free_memory
 from formats.bundle import CODECS, NORMALS_FILE
 from formats.info_json import format_info
 from formats.overlap import check_outside_inputs
+from formats.planefile import PlaneFile
 
 __all__ = [
     "METHODS",
@@ -131,32 +138,52 @@ def _min_lights(options: EncodeOptions) -> int:
     return 3
 
 
-def _project(stack: PixelStack, fitted, nplanes: int, workers: int, tick) -> np.ndarray:
-    """Project and quantise every band of ``stack`` on ``workers`` threads into the uint8 planes."""
-    planes = np.zeros((stack.height, stack.width, 3 * jpeg_count(nplanes)), np.uint8)
+def _project(stack: PixelStack, fitted, nplanes: int, workers: int, tick, out: PlaneFile,
+             rate_pick: np.ndarray, executor=None) -> np.ndarray:
+    """Project and quantise every band of ``stack`` into the planes ``out``, on ``workers``
+    threads or as tasks on ``executor`` (:mod:`encode.remote`).
+
+    Returns the planes of the pixels ``rate_pick`` (sorted flat indices), which the rate control
+    measures the fit's own error on.
+    """
+    rate_planes = np.zeros((rate_pick.size, out.shape[2]), np.uint8)
+    if executor is not None:
+        groups = band_groups(stack.bands, stack.count, stack.width)
+
+        def done_group() -> None:
+            for _ in range(len(groups[done_group.count])):
+                tick()
+            done_group.count += 1
+
+        done_group.count = 0
+        jobs = [(StackFile.of(stack), group) for group in groups]
+        results = run_tasks(executor, project_bands, jobs, (fitted, nplanes, PlanesFile.of(out), rate_pick), done_group)
+        for lo, hi, rows in results:
+            rate_planes[lo:hi] = rows
+        return rate_planes
     buffers = threading.local()  # one reusable read buffer per worker
 
     def project(band: int) -> None:
-        r0, r1 = stack.bands[band]
-        buffers.data = samples = stack.read_band(band, getattr(buffers, "data", None))
-        q = quantised_band(fitted.projector, samples, fitted.scale, fitted.bias)
-        planes[r0:r1, :, :nplanes] = q.reshape(r1 - r0, stack.width, nplanes)
+        lo, hi, rows = project_bands(stack, [band], fitted, nplanes, out, rate_pick, getattr(buffers, "data", None))
+        rate_planes[lo:hi] = rows
 
     run_parallel(project, len(stack.bands), workers, tick)
-    return planes
+    return rate_planes
 
 
 #: Sample pixels on which the fit's own error is measured for the rate control.
 RATE_PIXELS = 65536
 
 
-def _light_errors(info: BundleInfo, planes: np.ndarray, pick: np.ndarray, sample: np.ndarray) -> np.ndarray:
+def _rate_rows(count: int) -> np.ndarray:
+    """Which of the ``count`` sampled pixels the rate control measures the fit's error on."""
+    return np.linspace(0, count - 1, min(count, RATE_PIXELS)).astype(np.int64)
+
+
+def _light_errors(info: BundleInfo, rate_planes: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Per fit light, the squared error of the unquantised-by-JPEG bundle on the pixel sample."""
-    count = min(len(pick), RATE_PIXELS)
-    rows = np.linspace(0, len(pick) - 1, count).astype(np.int64)
-    flat = planes.reshape(-1, planes.shape[2])[pick[rows]][:, None, :]
-    tiny = Bundle(dataclasses.replace(info, width=1, height=count), flat)
-    truth = sample[rows].astype(np.float32)
+    tiny = Bundle(dataclasses.replace(info, width=1, height=len(rate_planes)), rate_planes[:, None, :])
+    truth = truth.astype(np.float32)
     return np.array([float(np.mean((np.clip(render(tiny, light)[:, 0], 0, 255) - truth[:, j]) ** 2))
                      for j, light in enumerate(info.lights)])
 
@@ -179,7 +206,7 @@ def _cv_psnr(extra: dict) -> float | None:
     return None
 
 
-def _rate(info: BundleInfo, planes: np.ndarray, opts: EncodeOptions, pick, sample, fit_extra: dict,
+def _rate(info: BundleInfo, planes: PlaneFile, opts: EncodeOptions, rate_planes, truth, fit_extra: dict,
           normals: np.ndarray | None) -> RateChoice:
     """The plane images' qualities (:mod:`encode.ratecontrol`) for ``opts``."""
     if opts.quality is not None:
@@ -190,7 +217,7 @@ def _rate(info: BundleInfo, planes: np.ndarray, opts: EncodeOptions, pick, sampl
         Image.fromarray(normals, "RGB").save(buffer, format="PNG")
         overhead += len(buffer.getvalue())
     return choose_rate(planes, info, target_kb=opts.target_kb, target_psnr=opts.target_psnr,
-                       light_mse=_light_errors(info, planes, pick, sample), cv_psnr=_cv_psnr(fit_extra),
+                       light_mse=_light_errors(info, rate_planes, truth), cv_psnr=_cv_psnr(fit_extra),
                        overhead=overhead)
 
 
@@ -213,6 +240,8 @@ def encode_images(
     progress=None,
     tmp_dir=None,
     band_bytes: int = 4 << 20,
+    planes_on_disk: bool = False,
+    executor=None,
     **keywords,
 ) -> Bundle:
     """Encode an image stack into an in-memory bundle.
@@ -232,6 +261,14 @@ def encode_images(
     band_bytes : int, optional
         Size of one band of the stack (N images × rows × width × 3 bytes); each worker holds a
         few times this in memory.
+    planes_on_disk : bool, optional
+        Return the planes as a :class:`formats.planefile.PlaneFile` in ``tmp_dir`` (the caller
+        closes it) instead of an ndarray: what :func:`encode_folder_to` does, so that no
+        whole-image buffer is ever held.
+    executor : optional
+        Run the decode and the projection as tasks on it (a Dask ``distributed.Client``, a
+        process pool: :mod:`encode.remote`) instead of on ``workers`` threads; its workers must
+        see ``tmp_dir``. The bundle is byte-identical.
     **keywords
         Instead of ``options``: the fields of :class:`EncodeOptions` (``method="ptm"``, ...).
 
@@ -280,20 +317,21 @@ def encode_images(
         if progress is not None:
             progress(done[0], total)
 
-    # The sample in the order the decoded BGR bytes lie: pixel p's R, G, B at 3p+2, 3p+1, 3p.
-    gather = (3 * pick[:, None] + np.array([2, 1, 0])).reshape(-1)
+    whole = decodes_whole(width, height, header.bits)
+    planes = None
     try:
-        def load(slot: int) -> None:
-            path = paths[fit[slot]]
-            image = read_image_uint8(path, space=opts.space, profile=opts.colorprofile, bgr=True)
-            if image.shape[:2] != (height, width):
-                raise InputError(
-                    f"{path}: decodes to {image.shape[1]}x{image.shape[0]}, expected {width}x{height}"
-                )
-            stack.write_image(slot, image, bgr=True)
-            sample[:, slot, :] = image.reshape(-1).take(gather).reshape(-1, 3)
+        decode_args = (opts.space, opts.colorprofile, whole, pick)
+        if executor is not None:
+            jobs = [(StackFile.of(stack), slot, str(paths[fit[slot]])) for slot in range(nfit)]
+            for slot, pixels in enumerate(run_tasks(executor, decode_image, jobs, decode_args, tick)):
+                sample[:, slot, :] = pixels
+        else:
+            def load(slot: int) -> None:
+                sample[:, slot, :] = decode_image(stack, slot, paths[fit[slot]], *decode_args)
 
-        run_parallel(load, nfit, opts.workers, tick)
+            run_parallel(load, nfit, opts.workers, tick)
+        if not whole:
+            release_free_memory()  # the decoders' free heap fragments, before the fit allocates
         one_blas_thread()  # the workers are the parallelism: one BLAS thread each
         if near is not None:
             fit_near = NearLights(near.positions_mm[fit], near.pixel_size_mm)
@@ -313,12 +351,18 @@ def encode_images(
             prior=opts.prior,
         )
         nplanes = opts.planes
-        planes = _project(stack, fitted, nplanes, opts.workers, tick)
+        planes = PlaneFile(tmp_dir, height=height, width=width, channels=3 * jpeg_count(nplanes))
+        rate_rows = _rate_rows(pick.size)
+        rate_planes = _project(stack, fitted, nplanes, opts.workers, tick, planes, pick[rate_rows], executor)
         normals = None
         if opts.normals:  # photometric stereo on the same stack: nothing is decoded twice
             maps = normal_maps_from_stack(stack, ell[fit], stored="linear" if opts.colorprofile == "RGB" else "srgb",
                                           workers=opts.workers, tick=tick)
             normals = normals_to_rgb8(maps.normals)
+    except BaseException:
+        if planes is not None:
+            planes.close()
+        raise
     finally:
         stack.close()
     extra = {
@@ -353,10 +397,18 @@ def encode_images(
         extra=extra,
         **fitted.info,
     )
-    rate = _rate(info, planes, opts, pick, sample, fitted.extra, normals)
-    sample = None  # the pixel sample is no longer needed
-    extra["rate"] = rate.record()
-    return Bundle(dataclasses.replace(info, quality=max(rate.qualities), extra=extra), planes, normals)
+    try:
+        rate = _rate(info, planes, opts, rate_planes, sample[rate_rows], fitted.extra, normals)
+        sample = None  # the pixel sample is no longer needed
+        extra["rate"] = rate.record()
+        info = dataclasses.replace(info, quality=max(rate.qualities), extra=extra)
+        if planes_on_disk:
+            return Bundle(info, planes, normals)
+        in_memory = np.asarray(planes)
+    finally:
+        if not planes_on_disk:
+            planes.close()
+    return Bundle(info, in_memory, normals)
 
 
 def encode_folder_to(
@@ -369,14 +421,17 @@ def encode_folder_to(
     progress=None,
     tmp_dir=None,
     band_bytes: int = 4 << 20,
+    executor=None,
+    tile_size: int | None = None,
     **keywords,
 ) -> Path:
     """Encode and write the bundle to ``out_dir`` atomically; return the folder.
 
     ``out_dir`` is checked first: an existing one is an :class:`InputError` unless
     ``overwrite``, one that holds or lies inside an input is an
-    :class:`formats.overlap.OverlapError`, and it is replaced only once the new bundle is complete. Other parameters as
-    :func:`encode_images`.
+    :class:`formats.overlap.OverlapError`, and it is replaced only once the new bundle is complete.
+    ``tile_size``: write DeepZoom pyramids of that tile side instead of flat plane images
+    (:func:`encode.bundle.write_bundle`). Other parameters as :func:`encode_images`.
     """
     out = Path(out_dir)
     if out.exists() and not overwrite:
@@ -384,15 +439,19 @@ def encode_folder_to(
     paths = list(paths)
     check_outside_inputs(out, paths, replacing=overwrite)
     opts = _options(options, keywords)
-    bundle = encode_images(paths, lights, opts, progress=progress, tmp_dir=tmp_dir, band_bytes=band_bytes)
-    written = write_bundle(out, bundle, overwrite=overwrite)
-    reachable = "smallest_kb" not in bundle.info.extra["rate"]["predicted"]
-    for _ in range(TARGET_TRIES if opts.target_kb is not None and reachable else 0):
-        size = folder_bytes(written)
-        if abs(size / (1024 * opts.target_kb) - 1) <= TARGET_TOLERANCE:
-            break
-        bundle = retarget(bundle, 1024 * opts.target_kb * (1024 * opts.target_kb) / size)
-        written = write_bundle(out, bundle, overwrite=True)
+    bundle = encode_images(paths, lights, opts, progress=progress, tmp_dir=tmp_dir, band_bytes=band_bytes,
+                           planes_on_disk=True, executor=executor)
+    try:
+        written = write_bundle(out, bundle, overwrite=overwrite, tile_size=tile_size)
+        reachable = "smallest_kb" not in bundle.info.extra["rate"]["predicted"]
+        for _ in range(TARGET_TRIES if opts.target_kb is not None and reachable else 0):
+            size = folder_bytes(written)
+            if abs(size / (1024 * opts.target_kb) - 1) <= TARGET_TOLERANCE:
+                break
+            bundle = retarget(bundle, 1024 * opts.target_kb * (1024 * opts.target_kb) / size)
+            written = write_bundle(out, bundle, overwrite=True, tile_size=tile_size)
+    finally:
+        bundle.planes.close()
     return written
 
 
@@ -402,8 +461,8 @@ TARGET_TRIES = 3
 
 
 def folder_bytes(folder) -> int:
-    """Bytes of the files of a bundle folder."""
-    return sum(p.stat().st_size for p in Path(folder).iterdir() if p.is_file())
+    """Bytes of the files of a bundle folder (its tiles too)."""
+    return sum(p.stat().st_size for p in Path(folder).rglob("*") if p.is_file())
 
 
 def retarget(bundle: Bundle, target_bytes: float) -> Bundle:

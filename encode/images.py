@@ -33,6 +33,7 @@ import numpy as np
 
 from encode.errors import InputError
 from formats.colour import srgb_decode, srgb_encode
+from formats.bands import read_bands
 from formats.images import check_pixels, full_scale, read_header
 from formats.images import read_image as read_image_file
 
@@ -44,6 +45,7 @@ __all__ = [
     "check_images",
     "read_image",
     "read_image_uint8",
+    "read_bands_uint8",
     "list_images",
     "match_images",
 ]
@@ -250,7 +252,11 @@ def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB", bgr: b
     _check_options(space, profile)
     path = Path(path)
     image = _decode(path, bgr=bgr)
-    linear_in = _is_linear(image.dtype, space)
+    return _to_uint8(image, _is_linear(image.dtype, space), profile)
+
+
+def _to_uint8(image: np.ndarray, linear_in: bool, profile: str) -> np.ndarray:
+    """Stored samples (uint8, uint16 or float32) to the working space's uint8."""
     if image.dtype == np.float32:
         out = np.empty(image.shape, np.uint8)
         for r0 in range(0, image.shape[0], 256):
@@ -263,6 +269,39 @@ def read_image_uint8(path, *, space: str = "auto", profile: str = "sRGB", bgr: b
         return out
     table = _lut(8 if image.dtype == np.uint8 else 16, linear_in, profile)
     return image if table is None else table[image]
+
+
+def read_bands_uint8(path, bands, *, space: str = "auto", profile: str = "sRGB", bgr: bool = False, size=None):
+    """Yield the bands of rows of an image as :func:`read_image_uint8` gives them, one at a time.
+
+    The image is decoded band by band (:func:`formats.bands.read_bands`), so the memory is one
+    band's, whatever the image's size; the values are those of :func:`read_image_uint8`.
+
+    Parameters
+    ----------
+    path : path-like
+    bands : sequence of (r0, r1)
+        Row ranges that tile the image from the top.
+    space, profile, bgr
+        As :func:`read_image_uint8`.
+    size : (int, int), optional
+        The (width, height) the image must decode to, else an :class:`InputError`.
+
+    Yields
+    ------
+    ndarray of shape (r1 - r0, W, 3), uint8
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np, cv2
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "lin.tif"
+    >>> _ = cv2.imwrite(str(path), np.full((3, 2, 3), 13107, np.uint16))
+    >>> [b[0, 0].tolist() for b in read_bands_uint8(path, [(0, 1), (1, 3)])]
+    [[124, 124, 124], [124, 124, 124]]
+    """
+    _check_options(space, profile)
+    for rows in read_bands(path, bands, channels="bgr" if bgr else "rgb", size=size, error=InputError):
+        yield _to_uint8(rows, _is_linear(rows.dtype, space), profile)
 
 
 def list_images(folder) -> list[Path]:

@@ -60,6 +60,10 @@ QUALITIES = FORMAT_QUALITIES["jpg"]
 FULL_MEASURE_PIXELS = 640 * 640
 #: Side of a sampled tile (a multiple of the 8-pixel JPEG block).
 TILE = 128
+#: Tiles measured in a large image (0.4 MP, wherever it is larger than 640²): a 100-megapixel
+#: image costs no more memory or time to measure than a 1024² one. 24 tiles estimate the bytes
+#: within a few percent (``tests/encode/test_encode_ratecontrol.py``).
+MEASURE_TILES = 24
 
 
 @dataclass(frozen=True)
@@ -120,9 +124,9 @@ def jpeg_bytes(rgb: np.ndarray, quality: int, *, keep_rgb: bool) -> bytes:
 
 
 def _tiles(height: int, width: int, seed: int = 0) -> list[tuple[slice, slice]]:
-    """Tiles covering about 1/16 of a large image (at least 24), spread over it (a fixed, seeded choice)."""
+    """:data:`MEASURE_TILES` tiles spread over a large image (a fixed, seeded choice)."""
     rows, cols = max(1, height // TILE), max(1, width // TILE)
-    count = max(24, (rows * cols) // 16)
+    count = MEASURE_TILES
     rng = np.random.default_rng(seed)
     chosen = rng.choice(rows * cols, size=min(count, rows * cols), replace=False)
     return [(slice(TILE * (i // cols), TILE * (i // cols + 1)), slice(TILE * (i % cols), TILE * (i % cols + 1)))

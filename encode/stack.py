@@ -120,6 +120,17 @@ class PixelStack:
             self.close()
             raise
 
+    @classmethod
+    def attach(cls, spec) -> PixelStack:
+        """Open the stack file another process made (an :class:`encode.remote.StackFile`); it is not deleted on close."""
+        self = cls.__new__(cls)
+        self.count, self.height, self.width = spec.count, spec.height, spec.width
+        self.bands = [tuple(b) for b in spec.bands]
+        self._dir = None
+        self.path = Path(spec.path)
+        self._fd = os.open(self.path, os.O_RDWR)
+        return self
+
     def _offset(self, band: int) -> int:
         return self.bands[band][0] * self.width * 3 * self.count
 
@@ -137,15 +148,27 @@ class PixelStack:
         for b, (r0, r1) in enumerate(self.bands):
             # Split band by band: three small planes that stay in the cache (splitting the whole
             # image at once costs 3-5x more, most of it faulting in fresh pages).
-            channels = cv2.split(image[r0:r1])
-            pieces = [memoryview(c.reshape(-1)) for c in (channels[::-1] if bgr else channels)]
-            size = 3 * pieces[0].nbytes
-            offset = self._offset(b) + index * size
-            written = os.pwritev(self._fd, pieces, offset)
-            if written < size:  # a short write: finish it piece by piece
-                rest = memoryview(b"".join(bytes(p) for p in pieces))
-                while written < size:
-                    written += os.pwrite(self._fd, rest[written:], offset + written)
+            self.write_image_band(index, b, image[r0:r1], bgr=bgr)
+
+    def write_image_band(self, index: int, band: int, rows: np.ndarray, *, bgr: bool = False) -> None:
+        """Store band ``band`` of image ``index`` (uint8, shape (band rows, width, 3)); thread-safe.
+
+        An image decoded band by band (:func:`encode.images.read_bands_uint8`) is stored this way.
+        """
+        r0, r1 = self.bands[band]
+        if rows.shape != (r1 - r0, self.width, 3) or rows.dtype != np.uint8:
+            raise ValueError(f"band {band} must be uint8 of shape {(r1 - r0, self.width, 3)}, got {rows.dtype} {rows.shape}")
+        if not 0 <= index < self.count:
+            raise ValueError(f"index must be in [0, {self.count}), got {index}")
+        channels = cv2.split(np.ascontiguousarray(rows))
+        pieces = [memoryview(c.reshape(-1)) for c in (channels[::-1] if bgr else channels)]
+        size = 3 * pieces[0].nbytes
+        offset = self._offset(band) + index * size
+        written = os.pwritev(self._fd, pieces, offset)
+        if written < size:  # a short write: finish it piece by piece
+            rest = memoryview(b"".join(bytes(p) for p in pieces))
+            while written < size:
+                written += os.pwrite(self._fd, rest[written:], offset + written)
 
     def read_band(self, band: int, out: np.ndarray | None = None) -> np.ndarray:
         """Return band ``band`` as uint8 of shape (N, 3, rows·width), pixels in row order.
@@ -183,7 +206,8 @@ class PixelStack:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
-        shutil.rmtree(self._dir, ignore_errors=True)
+        if self._dir is not None:  # an attached stack belongs to its maker
+            shutil.rmtree(self._dir, ignore_errors=True)
 
     def __enter__(self) -> PixelStack:
         return self

@@ -26,12 +26,14 @@ flows.errors.SettingError: dask_workers: must be an integer >= 1, got 0
 
 from __future__ import annotations
 
+import os
 import re
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from flows.errors import FlowsError, SettingError
 
-__all__ = ["RunnerChoice", "describe_runner", "make_task_runner"]
+__all__ = ["RunnerChoice", "describe_runner", "make_task_runner", "encode_executor", "capture_executor"]
 
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc|ws|wss)://[^\s/]+$")
 
@@ -110,3 +112,74 @@ def make_task_runner(choice: RunnerChoice):
             "silence_logs": 50,
         },
     )
+
+
+@contextmanager
+def encode_executor(choice: RunnerChoice):
+    """Yield a Dask client for one encode's bands (``rtiflow encode --dask-*``), or None for threads.
+
+    ``dask_workers=N`` starts a LocalCluster of N single-threaded worker processes for the
+    encode and stops it after; ``dask_address`` connects to a running scheduler, whose workers
+    must see the encoder's temporary folder (``--tmp-dir`` on a shared file system).
+    """
+    if not choice.uses_dask:
+        yield None
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise FlowsError("Dask needs the distributed package: pip install -e '.[dask]'") from exc
+    if choice.dask_address:
+        with Client(choice.dask_address) as client:
+            yield client
+        return
+    with LocalCluster(n_workers=choice.dask_workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
+        yield client
+
+
+#: Captures of at least this many megapixels spread their bands over the batch's Dask cluster.
+DISTRIBUTE_MEGAPIXELS = 24.0
+#: Environment variable that sets another threshold (megapixels; the workers inherit it).
+DISTRIBUTE_ENV = "RTIFLOW_DISTRIBUTE_MP"
+
+
+def distribute_megapixels() -> float:
+    """The capture size from which a batch on Dask spreads one capture's bands (``RTIFLOW_DISTRIBUTE_MP``).
+
+    Examples
+    --------
+    >>> distribute_megapixels() == DISTRIBUTE_MEGAPIXELS or "RTIFLOW_DISTRIBUTE_MP" in os.environ
+    True
+    """
+    text = os.environ.get(DISTRIBUTE_ENV, "").strip()
+    try:
+        return float(text) if text else DISTRIBUTE_MEGAPIXELS
+    except ValueError:
+        raise SettingError(DISTRIBUTE_ENV, f"must be a number of megapixels, got {text!r}") from None
+
+
+@contextmanager
+def capture_executor(pixels: int, threshold_megapixels: float | None = None):
+    """Inside a Dask worker, a client of its cluster for a capture of ``pixels`` above the threshold.
+
+    A batch run on Dask encodes each capture as one task; a capture above ``threshold_megapixels``
+    spreads its own bands over the same cluster (``distributed.worker_client``: the task gives its
+    worker slot back while it waits). Outside Dask, or for smaller captures, yields None.
+    """
+    worker = None
+    threshold = distribute_megapixels() if threshold_megapixels is None else threshold_megapixels
+    if pixels >= threshold * 1e6:
+        try:
+            from distributed import get_worker
+
+            worker = get_worker()
+        except (ImportError, ValueError):
+            worker = None
+    if worker is None:
+        yield None
+        return
+    from distributed import worker_client
+
+    with worker_client() as client:
+        yield client

@@ -50,8 +50,10 @@ from dome.session import load_session
 from encode.bundle import read_bundle
 from encode.encoder import encode_folder_to
 from encode.evaluation import evaluate_folder
+from encode.images import probe_image
 from encode.report import write_quality_json
 from flows import fingerprint as fp
+from flows.dask import capture_executor
 from flows.errors import StepError
 from flows.settings import CaptureSpec, PipelineSettings
 from formats.durable import write_files
@@ -237,8 +239,11 @@ def encode_step(session_dir, settings: PipelineSettings, *, progress: Progress =
     paths, lights = lit_frames(folder)
     out = folder / "encoded" / settings.method
     out.parent.mkdir(exist_ok=True)
-    return Path(encode_folder_to(out, paths, lights, settings.encode_options(), overwrite=True,
-                                 progress=progress))
+    header = probe_image(paths[0]) if paths else None
+    pixels = header.width * header.height if header else 0
+    with capture_executor(pixels) as executor:  # a large capture on Dask: its bands over the cluster
+        return Path(encode_folder_to(out, paths, lights, settings.encode_options(), overwrite=True,
+                                     progress=progress, executor=executor))
 
 
 def evaluate_step(session_dir, bundle_dir, *, progress: Progress = None) -> Path:

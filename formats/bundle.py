@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from formats.planefile import PlaneFile
+
 __all__ = [
     "TYPES",
     "PCA_TYPES",
@@ -233,7 +235,7 @@ class Bundle:
     Attributes
     ----------
     info : BundleInfo
-    planes : ndarray of shape (H, W, 3·J), uint8
+    planes : ndarray or formats.planefile.PlaneFile of shape (H, W, 3·J), uint8
         Channel p is coefficient plane p (JPEG ``p // 3``, channel ``p % 3``); channels past
         ``nplanes`` are padding.
     normals : ndarray of shape (H, W, 3), uint8, or None
@@ -423,8 +425,8 @@ def check_planes(bundle: Bundle) -> None:
     info = bundle.info
     planes = bundle.planes
     expected = (info.height, info.width, 3 * info.njpegs)
-    if not isinstance(planes, np.ndarray) or planes.dtype != np.uint8 or planes.shape != expected:
-        got = f"{planes.dtype} {planes.shape}" if isinstance(planes, np.ndarray) else type(planes).__name__
+    if not isinstance(planes, (np.ndarray, PlaneFile)) or planes.dtype != np.uint8 or planes.shape != expected:
+        got = f"{planes.dtype} {planes.shape}" if isinstance(planes, (np.ndarray, PlaneFile)) else type(planes).__name__
         raise ValueError(f"planes must be uint8 of shape {expected}, got {got}")
     normals = bundle.normals
     if normals is not None and (not isinstance(normals, np.ndarray) or normals.dtype != np.uint8

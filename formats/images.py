@@ -401,21 +401,35 @@ def _decode_with_pillow(path: Path, error) -> np.ndarray | None:
 
 
 def _check_png_chunks(data: np.ndarray, path: Path, error) -> None:
+    """Refuse a PNG (its bytes) cut short or damaged: see :func:`check_png_chunks`."""
+    view = memoryview(data)
+    check_png_chunks(lambda offset, length: view[offset : offset + length], data.size, path, error)
+
+
+#: Bytes of a chunk checked at once (its CRC is computed piece by piece).
+_CRC_PIECE = 1 << 20
+
+
+def check_png_chunks(read, size: int, path, error) -> None:
     """Refuse a PNG cut short or damaged: its chunks must reach ``IEND`` inside the file, and
     every critical chunk (``IHDR``, ``PLTE``, ``IDAT``, ``IEND``) must match its CRC.
 
-    libpng would refuse these too, but print its own line on stderr first.
+    libpng would refuse these too, but print its own line on stderr first. ``read(offset,
+    length)`` gives the file's bytes (from memory, or ``os.pread`` for a file read in bands), at
+    most a MiB at a time.
     """
-    view = memoryview(data)
-    offset, size = 8, data.size
+    offset = 8
     while offset + 12 <= size:
-        length, kind = struct.unpack_from(">I4s", view, offset)
+        length, kind = struct.unpack(">I4s", bytes(read(offset, 8)))
         end = offset + 12 + length
         if end > size:
             break
         if kind[:1].isupper():  # a critical chunk: its CRC guards what the decoder reads
-            (stored,) = struct.unpack_from(">I", view, end - 4)
-            if zlib.crc32(view[offset + 4 : end - 4]) != stored:
+            crc = zlib.crc32(kind)
+            for at in range(offset + 8, end - 4, _CRC_PIECE):
+                crc = zlib.crc32(read(at, min(_CRC_PIECE, end - 4 - at)), crc)
+            (stored,) = struct.unpack(">I", bytes(read(end - 4, 4)))
+            if crc != stored:
                 name = kind.decode("latin-1")
                 raise error(f"{path}: corrupt or unreadable image (PNG chunk {name} at byte {offset} fails its CRC check)")
         if kind == b"IEND":

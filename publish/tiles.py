@@ -1,25 +1,21 @@
 """DeepZoom pyramids for planes too large for one WebGL texture.
 
-A plane ``plane_N.jpg`` becomes ``plane_N.dzi`` plus ``plane_N_files/<level>/<col>_<row>.jpg``
-(reference ``relight-format.md`` §6.2): a "onetile" pyramid whose level 0 is a single tile and
-whose top level is the full resolution. The level count is OpenLIME's,
-``L = ⌈log₂(max(W, H)/T)⌉ + 1`` (at least 1), so OpenLIME finds every level it asks for; level
-``ℓ`` is ``W >> (L−1−ℓ)`` by ``H >> (L−1−ℓ)`` pixels (at least 1) in ``⌈w/T⌉ × ⌈h/T⌉`` tiles.
-Tile ``(c, r)`` covers ``[max(0, cT−o), min(w, (c+1)T+o))`` in x, the same in y.
-
-Tiles are RGB 4:4:4 JPEGs (Adobe transform 0, no YCbCr conversion, no chroma subsampling, no
-ICC profile, no EXIF): they hold coefficients, not colours, like the flat planes.
-
-Memory stays bounded: a plane is decoded once, each level is written tile by tile straight from
-it, and the next level is computed in bands of rows, so at most one level and the next (a
-quarter of it) are held at once, plus a few MiB of bands.
+A plane ``plane_N.jpg`` becomes ``plane_N.dzi`` plus ``plane_N_files/<level>/<col>_<row>.jpg``.
+The pyramid's geometry, its descriptor, its tiles (RGB 4:4:4 JPEGs holding coefficients, not
+colours) and the writer fed by rows are :mod:`formats.deepzoom`'s, which the encoder uses too
+(``rtiflow encode --tiles``); this module feeds that writer from a whole image in memory
+(:func:`write_pyramid`) or from a plane image file decoded band by band
+(:func:`tile_image_file`, :func:`formats.bands.read_bands`), so memory stays bounded whatever the
+plane's size: a band, a tile row and a few rows per level.
 
 Examples
 --------
->>> deepzoom_level_count(513, 200, 256)
-3
->>> [lv[:2] for lv in deepzoom_levels(513, 200, 256)]
-[(128, 50), (256, 100), (513, 200)]
+>>> import tempfile
+>>> out = Path(tempfile.mkdtemp())
+>>> write_pyramid(np.zeros((300, 513, 3), np.uint8), out, "plane_0").name
+'plane_0.dzi'
+>>> [lv[:2] for lv in deepzoom_levels(513, 300, 256)]
+[(128, 75), (256, 150), (513, 300)]
 """
 
 from __future__ import annotations
@@ -29,6 +25,10 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+
+from formats.bands import read_bands
+from formats.deepzoom import PyramidWriter, deepzoom_level_count, deepzoom_levels, format_dzi, halve_rows
+from publish.errors import BundleCheckError
 
 __all__ = [
     "deepzoom_level_count",
@@ -41,76 +41,6 @@ __all__ = [
 
 #: Bytes of scratch memory one band of :func:`downsample_half` may use (about).
 BAND_BYTES = 4 << 20
-
-
-def _check_size(width, height, tile_size) -> tuple[int, int, int]:
-    for name, value in (("width", width), ("height", height), ("tile_size", tile_size)):
-        if isinstance(value, bool) or int(value) != value or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(width), int(height), int(tile_size)
-
-
-def deepzoom_level_count(width: int, height: int, tile_size: int = 256) -> int:
-    """Return OpenLIME's level count ``⌈log₂(max(W, H)/T)⌉ + 1`` (at least 1), in integers.
-
-    Parameters
-    ----------
-    width, height : int
-        Full-resolution size in pixels.
-    tile_size : int, optional
-        Tile side ``T``.
-
-    Returns
-    -------
-    int
-
-    Examples
-    --------
-    >>> deepzoom_level_count(256, 100), deepzoom_level_count(257, 100), deepzoom_level_count(2696, 2672)
-    (1, 2, 5)
-    """
-    width, height, tile_size = _check_size(width, height, tile_size)
-    side = max(width, height)
-    k = 0
-    while side > tile_size << k:
-        k += 1
-    return k + 1
-
-
-def deepzoom_levels(width: int, height: int, tile_size: int = 256) -> list[tuple[int, int, int, int]]:
-    """Return ``(w, h, cols, rows)`` of every pyramid level, level 0 (one tile) first.
-
-    Examples
-    --------
-    >>> deepzoom_levels(600, 300, 256)
-    [(150, 75, 1, 1), (300, 150, 2, 1), (600, 300, 3, 2)]
-    """
-    width, height, tile_size = _check_size(width, height, tile_size)
-    count = deepzoom_level_count(width, height, tile_size)
-    out = []
-    for level in range(count):
-        shift = count - 1 - level
-        w, h = max(1, width >> shift), max(1, height >> shift)
-        out.append((w, h, -(-w // tile_size), -(-h // tile_size)))
-    return out
-
-
-def format_dzi(width: int, height: int, *, tile_size: int = 256, overlap: int = 0, format: str = "jpg") -> str:
-    """Return the text of a DeepZoom ``.dzi`` descriptor.
-
-    Examples
-    --------
-    >>> print(format_dzi(5, 3))  # doctest: +NORMALIZE_WHITESPACE
-    <?xml version="1.0" encoding="UTF-8"?>
-    <Image xmlns="http://schemas.microsoft.com/deepzoom/2008" Format="jpg" Overlap="0"
-    TileSize="256"><Size Height="3" Width="5"/></Image>
-    """
-    width, height, tile_size = _check_size(width, height, tile_size)
-    return (
-        '<?xml version="1.0" encoding="UTF-8"?>\n'
-        f'<Image xmlns="http://schemas.microsoft.com/deepzoom/2008" Format="{format}" '
-        f'Overlap="{int(overlap)}" TileSize="{tile_size}"><Size Height="{height}" Width="{width}"/></Image>\n'
-    )
 
 
 class _Source:
@@ -164,26 +94,12 @@ def downsample_half(image) -> np.ndarray:
     channels = probe.shape[2]
     oh, ow = max(1, h >> 1), max(1, w >> 1)
     out = np.empty((oh, ow, channels), np.uint8)
-    xs = np.arange(ow)
-    taps = [np.clip(2 * xs + d, 0, w - 1) for d in (-1, 0, 1, 2)]
     band = max(1, BAND_BYTES // max(1, w * channels * 2 * 12))  # ~12 uint16 rows of scratch per output row
     for y0 in range(0, oh, band):
         y1 = min(oh, y0 + band)
         r0, r1 = max(0, 2 * y0 - 1), min(h, 2 * y1 + 1)
-        rows = source.rows(r0, r1).astype(np.uint16)
-        ys = np.arange(y0, y1)
-        idx = [np.clip(2 * ys + d, 0, h - 1) - r0 for d in (-1, 0, 1, 2)]
-        vert = rows[idx[0]] + 3 * rows[idx[1]] + 3 * rows[idx[2]] + rows[idx[3]]
-        del rows
-        both = vert[:, taps[0]] + 3 * vert[:, taps[1]] + 3 * vert[:, taps[2]] + vert[:, taps[3]]
-        out[y0:y1] = ((both + 32) >> 6).astype(np.uint8)
+        out[y0:y1] = halve_rows(source.rows(r0, r1), r0, h, y0, y1)
     return out
-
-
-def _save_tile(tile: Image.Image, path: Path, quality: int) -> None:
-    if tile.mode != "RGB":
-        tile = tile.convert("RGB")
-    tile.save(path, format="JPEG", quality=int(quality), subsampling=0, keep_rgb=True, optimize=True)
 
 
 def write_pyramid(
@@ -229,53 +145,14 @@ def write_pyramid(
     ('plane_0.dzi', ['0_0.jpg', '0_1.jpg', '1_0.jpg', '1_1.jpg', '2_0.jpg', '2_1.jpg'])
     """
     source = _Source(image)
-    levels = deepzoom_levels(source.width, source.height, tile_size)
-    if isinstance(overlap, bool) or int(overlap) != overlap or overlap < 0:
-        raise ValueError(f"overlap must be a non-negative integer, got {overlap!r}")
-    if isinstance(quality, bool) or int(quality) != quality or not 1 <= quality <= 100:
-        raise ValueError(f"quality must be an integer in 1..100, got {quality!r}")
-    folder = Path(folder)
-    files = folder / f"{name}_files"
-    total = sum(cols * rows for _, _, cols, rows in levels)
-    done = 0
-    for level in range(len(levels) - 1, -1, -1):
-        w, h, cols, rows = levels[level]
-        if (source.width, source.height) != (w, h):  # pragma: no cover - guarded by deepzoom_levels
-            raise AssertionError(f"level {level} is {source.width}x{source.height}, expected {w}x{h}")
-        target = files / str(level)
-        target.mkdir(parents=True, exist_ok=True)
-        for row in range(rows):
-            for col in range(cols):
-                x0, y0 = max(0, col * tile_size - overlap), max(0, row * tile_size - overlap)
-                x1 = min(w, (col + 1) * tile_size + overlap)
-                y1 = min(h, (row + 1) * tile_size + overlap)
-                _save_tile(source.crop(x0, y0, x1, y1), target / f"{col}_{row}.jpg", quality)
-                done += 1
-                if progress is not None:
-                    progress(done, total)
-        if level:
-            source = _Source(downsample_half(source.data))
-    dzi = folder / f"{name}.dzi"
-    dzi.write_text(format_dzi(levels[-1][0], levels[-1][1], tile_size=tile_size, overlap=overlap), encoding="utf-8")
-    return dzi
-
-
-def _decode(path) -> Image.Image:
-    """Decode an image file (a path or a binary file object) with Pillow, RGB, EXIF orientation
-    ignored (planes hold coefficients).
-
-    Pillow holds RGB as 4 bytes per pixel; OpenCV would need two 3-byte copies while decoding,
-    and a numpy copy of Pillow's image would add a third. The levels are read from Pillow's
-    image band by band instead.
-    """
-    old = Image.MAX_IMAGE_PIXELS
-    Image.MAX_IMAGE_PIXELS = None  # our own planes, whose size info.json announced
-    try:
-        image = Image.open(path)
-    finally:
-        Image.MAX_IMAGE_PIXELS = old
-    image.load()
-    return image if image.mode == "RGB" else image.convert("RGB")
+    if source.rows(0, 1).shape[2:] != (3,):
+        raise ValueError("image must be RGB (H, W, 3)")
+    with PyramidWriter(folder, name, source.width, source.height, tile_size=tile_size, overlap=overlap,
+                       quality=quality, progress=progress) as pyramid:
+        step = max(1, BAND_BYTES // max(1, 3 * source.width))
+        for r0 in range(0, source.height, step):
+            pyramid.feed(np.ascontiguousarray(source.rows(r0, min(source.height, r0 + step))))
+    return Path(folder) / f"{name}.dzi"
 
 
 def tile_image_file(
@@ -290,9 +167,9 @@ def tile_image_file(
 ) -> Path:
     """Decode the image file ``path`` and write it as a DeepZoom pyramid in ``folder``.
 
-    The image is decoded once and used in place: the peak memory is about 1.8 times the plane's
-    size at 3 bytes per pixel (Pillow's 4-byte pixels, the next level, and the bands of
-    :func:`downsample_half`), whatever the plane's size.
+    The image is decoded band by band (:func:`formats.bands.read_bands`) straight into a
+    :class:`formats.deepzoom.PyramidWriter`: the memory is a band, a tile row and a few rows per
+    level, whatever the plane's size.
 
     Parameters
     ----------
@@ -324,12 +201,32 @@ def tile_image_file(
     else:
         path = Path(path)
         name = name or path.stem
-    return write_pyramid(
-        _decode(path),
-        folder,
-        name,
-        tile_size=tile_size,
-        overlap=overlap,
-        quality=quality,
-        progress=progress,
-    )
+    width, height = _size(path)
+    bands = [(r0, min(height, r0 + FEED_ROWS)) for r0 in range(0, height, FEED_ROWS)]
+    with PyramidWriter(folder, name, width, height, tile_size=tile_size, overlap=overlap, quality=quality,
+                       progress=progress) as pyramid:
+        for rows in read_bands(path, bands, channels="rgb", error=BundleCheckError):
+            if rows.dtype != np.uint8:
+                raise BundleCheckError(f"{getattr(path, 'name', path)}: {rows.dtype} samples, a plane image is 8-bit")
+            pyramid.feed(rows)
+    return Path(folder) / f"{name}.dzi"
+
+
+#: Rows of the image decoded at once while it is tiled.
+FEED_ROWS = 256
+
+
+def _size(path) -> tuple[int, int]:
+    """The (width, height) of an image file or of an open one (read from its start, then rewound)."""
+    old = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # our own planes, whose size info.json announced
+    try:
+        with Image.open(path) as image:
+            size = image.size
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise BundleCheckError(f"{getattr(path, 'name', path)}: cannot read the image ({exc})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = old
+        if hasattr(path, "seek"):
+            path.seek(0)
+    return size

@@ -113,6 +113,19 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--colorprofile", choices=defaults.COLORPROFILES, default=defaults.COLORPROFILE,
                         metavar="PROFILE",
                         help="space of the planes: sRGB display values or linear RGB (RGB)")
+    parser.add_argument("--tiles", action="store_true",
+                        help="write the planes as DeepZoom pyramids (plane_N.dzi + tiles), straight from the "
+                        "planes: for captures larger than one WebGL texture (JPEG planes only)")
+    parser.add_argument("--tile-size", type=int, default=256, metavar="T", help="tile side with --tiles")
+    cluster = parser.add_argument_group("one capture across a Dask cluster (decode and projection as tasks; "
+                                        "the same bytes as one process)")
+    cluster.add_argument("--dask-workers", type=int, metavar="N",
+                         help="start a local Dask cluster of N single-threaded worker processes")
+    cluster.add_argument("--dask-address", metavar="ADDR",
+                         help="use a running Dask scheduler, tcp://HOST:PORT; its workers must see --tmp-dir")
+    parser.add_argument("--tmp-dir", type=Path, metavar="DIR",
+                        help="where the temporary pixel stack and planes go (default: the system's; "
+                        "about lights x width x height x 3 bytes)")
     parser.add_argument("--overwrite", action="store_true", help="replace OUT_DIR if it exists")
     parser.set_defaults(func=run)
     return parser
@@ -200,11 +213,28 @@ def run(args) -> int:
     from encode.bundle import read_info
     from encode.encoder import encode_folder_to
     from encode.errors import InputError, OptionError
+    from flows.dask import encode_executor
+    from flows.errors import OptionError as FlowsOptionError
     from flows.inputs import lit_stack
+    from flows.launch import runner_choice
     from flows.progress import progress_bar
     from formats.overlap import check_outside_inputs
 
     say = lambda kind, text: print(f"rtiflow encode: {kind}: {text}", file=sys.stderr)  # noqa: E731
+    try:
+        choice = runner_choice(args)
+    except FlowsOptionError as exc:
+        say("error", str(exc))
+        return 2
+    if args.tiles and args.codec != "jpeg":
+        say("error", f"--tiles: DeepZoom tiles hold JPEG planes, not --codec {args.codec}")
+        return 2
+    if not 16 <= args.tile_size <= 4096:
+        say("error", f"--tile-size: must be in 16..4096, got {args.tile_size}")
+        return 2
+    if args.tmp_dir is not None and not args.tmp_dir.is_dir():
+        say("error", f"--tmp-dir: {args.tmp_dir} is not a folder")
+        return 2
     try:
         options = options_from(args)
     except OptionError as exc:
@@ -230,16 +260,18 @@ def run(args) -> int:
         say("note", note)
     for warning in [*([below] if below else []), *options.warnings]:
         say("warning", warning)
-    with progress_bar(f"encoding {args.method}") as report:
+    with encode_executor(choice) as executor, progress_bar(f"encoding {args.method}") as report:
         written = encode_folder_to(out, matched.paths, lights, options, overwrite=args.overwrite,
-                                   progress=report)
+                                   progress=report, executor=executor, tmp_dir=args.tmp_dir,
+                                   tile_size=args.tile_size if args.tiles else None)
     info = read_info(written)
     held = (info.extra.get("holdout") or {}).get("indices", [])
     extra = f", {len(held)} held out" if held else ""
     sigma = f", sigma {info.sigma:g}" if info.sigma else ""
+    tiles = f", DeepZoom tiles of {args.tile_size}" if args.tiles else ""
     print(
         f"{written}: {info.type}/{info.colorspace}, {info.nplanes} planes, {info.width}x{info.height}, "
-        f"{len(info.lights)} lights{extra}{sigma}"
+        f"{len(info.lights)} lights{extra}{sigma}{tiles}"
     )
     print(f"  {rate_summary(written, info)}")
     near = info.extra.get("light_model")
@@ -248,7 +280,8 @@ def run(args) -> int:
               f"({len(near['positions_mm'])} LED positions, {near['pixel_size_mm']:g} mm per pixel); "
               "the bundle holds the directions from the image centre")
     if info.extra.get("normals"):
-        print(f"  normals: {info.extra['normals']['file']} ({info.extra['normals']['method']} photometric stereo)")
+        name = "normals.dzi" if args.tiles else info.extra["normals"]["file"]
+        print(f"  normals: {name} ({info.extra['normals']['method']} photometric stereo)")
     return 0
 
 
@@ -256,7 +289,7 @@ def rate_summary(folder: Path, info) -> str:
     """One line on the plane images: their qualities, how they were chosen, size and prediction."""
     rate = info.extra.get("rate") or {}
     qualities = rate.get("plane_quality") or [info.quality]
-    kb = sum(p.stat().st_size for p in Path(folder).iterdir() if p.is_file()) / 1024
+    kb = sum(p.stat().st_size for p in Path(folder).rglob("*") if p.is_file()) / 1024
     how = {"quality": "as given", "auto": "chosen to cost at most 0.1 dB", "target_kb": "for --target-kb",
            "target_psnr": "for --target-psnr"}.get(rate.get("mode"), "as given")
     predicted = (rate.get("predicted") or {}).get("held_out_psnr")

@@ -1,4 +1,4 @@
-// WebGL 2 renderer and tile store.
+// WebGL 2 renderer (the tile store that feeds it is rti-tiles.js).
 //
 // Every tile (the whole image for a flat bundle) is one TEXTURE_2D_ARRAY whose layer j is plane
 // image j (three coefficient planes in R, G, B) and, when the bundle has one, a last layer for
@@ -9,7 +9,7 @@
 // premultiplication: they hold coefficients, so no colour management may touch them. The
 // fragment shader evaluates   rgb = base + Σ_p ((t_p − bias_p)·scale_p)·W_p   (rti-weights.js).
 
-import { imageSize, loadImage } from "./rti-layout.js";
+import { imageSize } from "./rti-layout.js";
 import { ptmGainKind } from "./rti-modes.js";
 
 const VERTEX = `#version 300 es
@@ -177,6 +177,7 @@ export class Renderer {
     gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
     gl.disable(gl.BLEND);
     this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
+    this.liveTextures = 0; // tile textures made by createTexture() and not yet deleted
   }
 
   // Check the program queued by the constructor and look its uniforms up (once).
@@ -223,6 +224,7 @@ export class Renderer {
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+    this.liveTextures++;
     return tex;
   }
 
@@ -281,6 +283,7 @@ export class Renderer {
 
   deleteTexture(tex) {
     this.gl.deleteTexture(tex);
+    this.liveTextures--;
   }
 
   // effect: {light: [x, y, z] normalised, values: the modes' parameters (rti-modes.js)}.
@@ -316,147 +319,5 @@ export class Renderer {
       gl.uniform1f(this.loc.u_layer, mode === "normals" ? this.layerCount - 1 : Number(mode.slice(6)));
     }
     gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
-  }
-}
-
-// Loads tiles on request (renderer may be set after the first want(), before any image
-// arrives), uploads them, keeps at most maxTiles textures (least recently used
-// ones are dropped), and reports arrivals and failures through callbacks.
-export class TileStore {
-  constructor(renderer, layout, base, rasters, { onTile, onError, maxTiles = 160, concurrency = 4 } = {}) {
-    this.renderer = renderer;
-    this.layout = layout;
-    this.base = base;
-    this.planeRasters = Object.keys(rasters).filter((r) => r.startsWith("plane_"));
-    this.hasNormals = "normals" in rasters;
-    this.onTile = onTile;
-    this.onError = onError;
-    this.maxTiles = maxTiles;
-    this.concurrency = concurrency;
-    this.tiles = new Map();
-    this.queue = [];
-    this.active = 0;
-    this.clock = 0;
-    this.requested = 0;
-    this.marks = { fetchMs: 0, decodeMs: 0 }; // performance.now() marks and summed times of loads
-  }
-
-  key(level, col, row) {
-    return `${level}/${col}/${row}`;
-  }
-
-  get(level, col, row) {
-    return this.tiles.get(this.key(level, col, row));
-  }
-
-  // Make sure these tiles (in priority order) are loaded; drop queued work for others.
-  want(list, { normals = false } = {}) {
-    const now = ++this.clock;
-    const wanted = new Set();
-    for (const [level, col, row] of list) {
-      const key = this.key(level, col, row);
-      wanted.add(key);
-      let tile = this.tiles.get(key);
-      if (!tile) {
-        tile = { key, level, col, row, box: this.layout.tileBox(level, col, row), tex: null,
-          loaded: new Set(), pending: new Set(), ready: false, normalsReady: false, failed: false };
-        this.tiles.set(key, tile);
-      }
-      tile.used = now;
-      const rasters = normals && this.hasNormals ? [...this.planeRasters, "normals"] : this.planeRasters;
-      for (const raster of rasters) {
-        if (!tile.loaded.has(raster) && !tile.pending.has(raster) && !tile.failed) {
-          tile.pending.add(raster);
-          this.queue.push({ tile, raster });
-        }
-      }
-    }
-    // Queued (not started) jobs for tiles no longer wanted are dropped.
-    this.queue = this.queue.filter((job) => {
-      if (wanted.has(job.tile.key)) return true;
-      job.tile.pending.delete(job.raster);
-      return false;
-    });
-    this.queue.sort((a, b) => (b.tile.used - a.tile.used));
-    this.pump();
-    this.evict(wanted);
-  }
-
-  pump() {
-    while (this.active < this.concurrency * (this.planeRasters.length + 1) && this.queue.length) {
-      const job = this.queue.shift();
-      this.active++;
-      this.load(job).finally(() => {
-        this.active--;
-        this.pump();
-      });
-    }
-  }
-
-  async load({ tile, raster }) {
-    const url = this.layout.tileUrl(this.base, this.layout.kind === "image" ? raster : raster, tile.level, tile.col, tile.row);
-    this.requested++;
-    const tm = this.marks;
-    if (!tm.firstRequest) tm.firstRequest = performance.now();
-    let image;
-    try {
-      image = await loadImage(url, { marks: tm });
-    } catch (err) {
-      tile.pending.delete(raster);
-      tile.failed = true;
-      this.onError(err);
-      return;
-    }
-    tile.pending.delete(raster);
-    if (!this.tiles.has(tile.key)) return; // evicted meanwhile
-    const { x0, y0, x1, y1 } = tile.box;
-    const [iw, ih] = imageSize(image);
-    if (iw !== x1 - x0 || ih !== y1 - y0) {
-      tile.failed = true;
-      this.onError(new Error(`${url} is ${iw}×${ih} pixels, expected ${x1 - x0}×${y1 - y0}`));
-      return;
-    }
-    try {
-      if (!tile.tex) tile.tex = this.renderer.createTexture(x1 - x0, y1 - y0);
-      // plane_J: plane image J; plane_J_C: channel C of it (a WebP/AVIF plane); normals: the last layer.
-      const [, j, c] = raster === "normals" ? [null, this.renderer.layerCount - 1, undefined] : raster.match(/^plane_(\d+)(?:_(\d))?$/);
-      const t0 = performance.now();
-      if (c === undefined) this.renderer.upload(tile.tex, Number(j), image);
-      else this.renderer.uploadChannel(tile.tex, Number(j), Number(c), image);
-      this.uploadMs = (this.uploadMs || 0) + performance.now() - t0;
-      if (typeof image.close === "function") image.close();
-    } catch (err) {
-      tile.failed = true;
-      this.onError(err);
-      return;
-    }
-    tile.loaded.add(raster);
-    tm.lastUpload = performance.now();
-    const planesDone = this.planeRasters.every((r) => tile.loaded.has(r));
-    const becameReady = planesDone && (!tile.ready || raster === "normals");
-    if (becameReady) {
-      const t0 = performance.now();
-      this.renderer.finish(tile.tex);
-      this.mipmapMs = (this.mipmapMs || 0) + performance.now() - t0;
-      tile.ready = true;
-      tile.normalsReady = tile.loaded.has("normals");
-    }
-    this.onTile(tile, raster);
-  }
-
-  evict(wanted) {
-    if (this.tiles.size <= this.maxTiles) return;
-    const old = [...this.tiles.values()].filter((t) => !wanted.has(t.key) && t.pending.size === 0)
-      .sort((a, b) => a.used - b.used);
-    for (const tile of old.slice(0, this.tiles.size - this.maxTiles)) {
-      if (tile.tex) this.renderer.deleteTexture(tile.tex);
-      this.tiles.delete(tile.key);
-    }
-  }
-
-  loadedPlanes() {
-    let n = 0;
-    for (const tile of this.tiles.values()) n += [...tile.loaded].filter((r) => r !== "normals").length;
-    return n;
   }
 }

@@ -1,14 +1,17 @@
 // rtiflow viewer: user interface and glue (see docs/viewer.md).
 //
 // URL parameters: light=X,Y,Z (initial light), view=1:1|fit, bundle=<folder> (same origin;
-// default: this page's folder), rbf=sigma|adaptive, mode=light|normals|layer:N.
+// default: this page's folder), rbf=sigma|adaptive, mode=light|normals|layer:N, cache=MiB
+// (the tile texture budget, rti-tiles.js), fallback=N (coarser tiles first on a pan; 0: off).
 // Test hooks on window.rtiViewer: ready (Promise of the first complete frame), setLight(x, y, z)
-// and setView(...) (Promises of the frame that shows them), getLight(), getView(), stats.
+// and setView(...) (Promises of the frame that shows them), getLight(), getView(), stats,
+// tileRequests, tileStats and liveTiles() (the tile cache).
 // Frames are drawn on demand only: after a light or view change, a resize or a tile arriving.
 
 import { makeModel, normalizeLight } from "./rti-weights.js";
 import { openBundle } from "./rti-layout.js";
-import { Renderer, TileStore } from "./rti-renderer.js";
+import { Renderer } from "./rti-renderer.js";
+import { TileStore, budgetBytes } from "./rti-tiles.js";
 import { describeLight, showMetadata } from "./rti-panel.js";
 import { lightAbove, lightOnDisc, setupPointer } from "./rti-input.js";
 import { ModeSettings, modeProblem, modeUsesNormals, setupModeKeys, setupModePanel } from "./rti-modes.js";
@@ -52,6 +55,13 @@ const api = {
   get info() { return state.bundle && state.bundle.info; },
   get layout() { return state.bundle && state.bundle.layout; },
   get tileRequests() { return state.store ? state.store.requested : 0; },
+  // The tile cache (rti-tiles.js): textures, maxTiles, budgetBytes, evicted, peakTextures, …;
+  // gpuTextures counts the renderer's own createTexture/deleteTexture calls.
+  get tileStats() {
+    if (!state.store) return null;
+    return { ...state.store.stats(), gpuTextures: state.renderer ? state.renderer.liveTextures : 0 };
+  },
+  liveTiles: () => (state.store ? state.store.liveKeys() : []),
   get timing() {
     const st = state.store || {};
     return { ...marks, ...(st.marks || {}), uploadMs: st.uploadMs || 0, mipmapMs: st.mipmapMs || 0, drawMs: stats.drawMs };
@@ -108,12 +118,70 @@ function chooseLevel() {
   return Math.min(top, Math.max(0, top - Math.max(0, drop)));
 }
 
-function drawTile(tile, factor) {
+// fallback=N in the URL (0..4; default 0, none): on a pan, first ask for the ancestors N levels
+// coarser of the tiles not loaded yet. Off by default: with software GL every partial frame
+// stalls the loading (its compositor readback waits for the queued uploads), and the earlier,
+// more numerous partial frames made a tour at 100 % two to three times slower
+// (benchmarks/results/viewer_gigapixel.md). A site on real GPUs may want fallback=2.
+const FALLBACK_DROP = (() => {
+  const raw = params.get("fallback");
+  const n = raw === null || raw === "" ? NaN : Number(raw);
+  return Number.isInteger(n) ? Math.min(4, Math.max(0, n)) : 0;
+})();
+
+// The tiles FALLBACK_DROP levels coarser than `level` (level 0 at least) that cover the wanted
+// tiles not loaded yet, unless loaded already: a DeepZoom tile (c, r) of level ℓ lies inside
+// tile (c >> d, r >> d) of level ℓ − d.
+function fallbackTiles(level, wanted, usable) {
+  const target = Math.max(0, level - FALLBACK_DROP);
+  if (target === level || state.bundle.layout.kind === "image") return [];
+  const d = level - target;
+  const out = new Map();
+  for (const [lv, c, r] of wanted) {
+    if (usable(state.store.get(lv, c, r))) continue;
+    const parent = [target, c >> d, r >> d];
+    const key = state.store.key(...parent);
+    if (!out.has(key) && !usable(state.store.get(...parent))) out.set(key, parent);
+  }
+  return [...out.values()];
+}
+
+// For each wanted tile not loaded, the finest loaded ancestor and the part of the image it must
+// fill there: [ancestor tile, [x0, y0, x1, y1] in image pixels]. Each stand-in is drawn only
+// over the missing tile's area, so a partial frame shades every pixel once (with software GL
+// a stand-in drawn whole, or several levels of them, cost a full canvas each).
+function standIns(wanted, missing, usable) {
+  if (!missing.size) return [];
+  const { levels } = state.bundle.layout;
+  const out = [];
+  for (const [lv, c, r] of wanted) {
+    if (!missing.has(state.store.key(lv, c, r))) continue;
+    for (let d = 1; d <= lv; d++) {
+      const t = state.store.get(lv - d, c >> d, r >> d);
+      if (!usable(t)) continue;
+      const f = levels[lv].factor, T = state.bundle.layout.tileSize;
+      const { w, h } = levels[lv];
+      out.push([t, [c * T * f, r * T * f, Math.min(w, (c + 1) * T) * f, Math.min(h, (r + 1) * T) * f]]);
+      break;
+    }
+  }
+  return out;
+}
+
+// Draw the part of `tile` it owns (of level `factor`), or only its part inside `clip`
+// ([x0, y0, x1, y1] in image pixels).
+function drawTile(tile, factor, clip = null) {
   const { s, ox, oy } = state.view;
   const b = tile.box;
   const tw = b.x1 - b.x0, th = b.y1 - b.y0;
-  const rect = [ox + b.cx0 * factor * s, oy + b.cy0 * factor * s, ox + b.cx1 * factor * s, oy + b.cy1 * factor * s];
-  const uv = [(b.cx0 - b.x0) / tw, (b.cy0 - b.y0) / th, (b.cx1 - b.x0) / tw, (b.cy1 - b.y0) / th];
+  let [x0, y0, x1, y1] = [b.cx0, b.cy0, b.cx1, b.cy1]; // level pixels
+  if (clip) {
+    x0 = Math.max(x0, clip[0] / factor); y0 = Math.max(y0, clip[1] / factor);
+    x1 = Math.min(x1, clip[2] / factor); y1 = Math.min(y1, clip[3] / factor);
+    if (x1 <= x0 || y1 <= y0) return;
+  }
+  const rect = [ox + x0 * factor * s, oy + y0 * factor * s, ox + x1 * factor * s, oy + y1 * factor * s];
+  const uv = [(x0 - b.x0) / tw, (y0 - b.y0) / th, (x1 - b.x0) / tw, (y1 - b.y0) / th];
   state.renderer.draw(tile.tex, rect, uv, state.display);
 }
 
@@ -127,10 +195,16 @@ function drawFrame() {
   const level = chooseLevel();
   const wanted = visibleTiles(level);
   const needNormals = modeUsesNormals(state.display, state.model);
-  store.want(wanted, { normals: needNormals });
   const usable = (t) => t && t.ready && (!needNormals || t.normalsReady);
   const missing = new Set();
   for (const [lv, c, r] of wanted) if (!usable(store.get(lv, c, r))) missing.add(store.key(lv, c, r));
+  // Coarser tiles already loaded stand in while finer ones load (kept from eviction). With
+  // fallback=N, after the first frame, on a pan (the level of the last complete frame: a zoom in
+  // has the tiles it zooms into as stand-ins, a zoom out asks for no more than its own level),
+  // the ancestors N levels coarser of the missing tiles are fetched first.
+  const patches = standIns(wanted, missing, usable);
+  const fallback = state.isReady && level === state.shownLevel ? fallbackTiles(level, wanted, usable) : [];
+  store.want(wanted, { normals: needNormals, fallback, keep: patches.map(([t]) => [t.level, t.col, t.row]) });
   const complete = missing.size === 0;
   state.missing = missing;
   state.needNormals = needNormals;
@@ -149,12 +223,7 @@ function drawFrame() {
   }
   const drawStart = performance.now();
   state.renderer.begin({ light: state.light, values: modeSettings.values });
-  for (let l = 0; l < level; l++) { // coarser tiles already loaded stand in while finer ones load
-    for (const [lv, c, r] of visibleTiles(l)) {
-      const t = store.get(lv, c, r);
-      if (usable(t)) drawTile(t, layout.levels[l].factor);
-    }
-  }
+  for (const [t, box] of patches) drawTile(t, layout.levels[t.level].factor, box);
   for (const [lv, c, r] of wanted) {
     const t = store.get(lv, c, r);
     if (usable(t)) drawTile(t, layout.levels[level].factor);
@@ -163,6 +232,7 @@ function drawFrame() {
   state.lastDraw = performance.now();
   stats.draws++;
   if (!complete) return;
+  state.shownLevel = level;
   clearTimeout(state.partialTimer); // a complete frame needs no pending partial one
   state.partialTimer = null;
   if (!state.isReady) marks.drawn = performance.now();
@@ -464,6 +534,8 @@ async function start() {
   state.store = new TileStore(null, bundle.layout, bundle.base, bundle.rasters, {
     onTile: onTileArrived,
     onError: fail,
+    budget: budgetBytes(params.get("cache")),
+    layers: layerCount,
   });
   resizeCanvas();
   state.store.want(visibleTiles(chooseLevel()), { normals: modeUsesNormals(state.display, model) });

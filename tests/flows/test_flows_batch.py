@@ -70,14 +70,23 @@ def test_a_broken_capture_does_not_stop_the_others(pristine, tmp_path):
     assert read_record(captures / "obj-1") is None and not (site / "obj-1").exists()
 
 
-def test_dask_cluster_gives_the_bundles_of_a_local_run(pristine, tmp_path):
+def test_dask_cluster_gives_the_bundles_of_a_local_run(pristine, tmp_path, monkeypatch):
+    """Each capture is a task on the cluster and, above the size threshold (0 here), its encode
+    spreads its own decode and projection over the same cluster: the bundles stay byte-identical."""
+    from distributed import Client, LocalCluster
+
     local = copy_captures(pristine, tmp_path / "local")
     on_dask = copy_captures(pristine, tmp_path / "dask")
     process_pending(str(local), str(tmp_path / "site-local"), SETTINGS)
-    runner = make_task_runner(RunnerChoice(dask_workers=2))
-    report = process_pending.with_options(task_runner=runner)(
-        str(on_dask), str(tmp_path / "site-dask"), SETTINGS
-    )
+    monkeypatch.setenv("RTIFLOW_DISTRIBUTE_MP", "0")  # the workers, started next, inherit it
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=50) as cluster, Client(cluster) as client:
+        runner = make_task_runner(RunnerChoice(dask_address=cluster.scheduler_address))
+        report = process_pending.with_options(task_runner=runner)(
+            str(on_dask), str(tmp_path / "site-dask"), SETTINGS
+        )
+        prefixes = client.run_on_scheduler(lambda dask_scheduler: sorted(dask_scheduler.task_prefixes))
+    assert {"decode_image", "project_bands"} <= set(prefixes), prefixes
     assert sorted(report["processed"]) == ["obj-0", "obj-1", "obj-2"]
     for name in ("obj-0", "obj-1", "obj-2"):
         a, b = local / name / "encoded" / "rbf", on_dask / name / "encoded" / "rbf"
