@@ -12,7 +12,7 @@ its own child process, so each has its own peak RSS (``ru_maxrss`` from ``wait4`
   line's path (band decode into the disk stack, fit on the sample, projection into the disk
   plane file, plane JPEGs written in strips), default rate control;
 - with ``--dask``: the same encode with its bands spread over a local 2-worker Dask cluster
-  (``encode.distributed``), and whether its files are byte-identical to the one-process bundle.
+  (``encode.remote``, ``executor=`` a ``distributed.Client``), and whether its files are byte-identical to the one-process bundle.
 
 Run ``python benchmarks/bench_encode_gigapixel.py --sizes 1024 4096 8192 [--dask]``; results
 accumulate in ``--scratch``/results.json and the table is written to
@@ -71,12 +71,10 @@ def child_encode(folder: Path, out: Path, method: str, workers: int, dask_worker
     if dask_workers:
         from distributed import Client, LocalCluster
 
-        from encode.distributed import DaskBands
-
         with LocalCluster(n_workers=dask_workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+                          dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
             encode_folder_to(out, paths, dome(NLIGHTS), method=method, planes=18, workers=workers,
-                             executor=DaskBands(client))
+                             executor=client)
     else:
         encode_folder_to(out, paths, dome(NLIGHTS), method=method, planes=18, workers=workers)
     seconds = time.perf_counter() - start
@@ -96,8 +94,8 @@ def child_encode(folder: Path, out: Path, method: str, workers: int, dask_worker
 def run_child(args: list[str]) -> dict:
     """Run one measurement in a child; its peak RSS and CPU come from ``wait4``.
 
-    A Dask run's workers are the child's children: their CPU is in ``RUSAGE_CHILDREN`` of the
-    child, which ``wait4`` does not report, so the child's own figure is its client's only.
+    A Dask run's workers are the child's children, reaped when its cluster closes: ``wait4``
+    then counts their CPU too, and gives the peak RSS of the largest of these processes.
     """
     import subprocess
 
@@ -127,7 +125,7 @@ def _table(results: dict) -> list[str]:
             if r is None:
                 continue
             label = "decode 48 images (floor)" if run == "floor" else f"encode {run.replace('-dask2', '')} 18" + (
-                ", 2 Dask workers (client process)" if run.endswith("dask2") else "")
+                ", local Dask cluster of 2 workers (CPU: all processes)" if run.endswith("dask2") else "")
             ratio = f"{r['cpu'] / floor['cpu']:.2f}" if floor and run != "floor" and not run.endswith("dask2") else ""
             rss = base.get(run)
             rel = f"{r['rss_mb'] / rss:.2f}" if rss else ""
