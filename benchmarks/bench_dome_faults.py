@@ -73,19 +73,27 @@ def one(out: Path, seed: int, args) -> dict:
     return row
 
 
-def run_block(label: str, seeds: list[int], args, tmp: Path, rows: list[dict]) -> None:
+def describe(row: dict) -> str:
+    """One progress line for a session of this matrix."""
+    return (f"frames {row['frames']:>3} dead {row['dead']} wrong {row['wrong']} missing "
+            f"{row['missing']} reshoots {row['reshoots']:>2} recoveries {row['recoveries']:>2}")
+
+
+def run_block(label: str, seeds: list[int], args, tmp: Path, rows: list[dict], *, session=None,
+              line=describe) -> None:
+    """Run ``session(tmp, seed, args)`` (default :func:`one`) per seed, beside ``args.hogs`` CPU
+    hogs when ``label`` is "loaded"; append each row and print ``line(row)``."""
+    session = session or one
     hogs = []
     if label == "loaded":
         hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
     try:
         for seed in seeds:
-            row = one(tmp, seed, args)
+            row = session(tmp, seed, args)
             row["load"] = label
             rows.append(row)
-            print(f"{label:>6} seed {seed:>3}: rc {row['rc']} {row['state']:<10} frames "
-                  f"{row['frames']:>3} dead {row['dead']} wrong {row['wrong']} missing "
-                  f"{row['missing']} reshoots {row['reshoots']:>2} recoveries "
-                  f"{row['recoveries']:>2} | {row['seconds']:.1f} s {row['error']}", flush=True)
+            print(f"{label:>6} seed {seed:>3}: rc {row['rc']} {row['state']:<10} {line(row)} | "
+                  f"{row['seconds']:.1f} s {row['error']}", flush=True)
     finally:
         for hog in hogs:
             hog.kill()

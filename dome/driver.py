@@ -3,7 +3,8 @@
 :class:`Dome` validates every argument before a byte is written, gives every command a request
 id, waits for exactly the reply with that id (skipping garbage and stale lines), resends the
 *same* request id when a reply is lost (the firmware answers a repeated id from its cache
-without executing it twice, so even SHUTTER is safe to resend), and notices a firmware reset by
+without executing it twice, so even SHUTTER is safe to resend; a dialect without ids gets a
+SHUTTER or RUN once, :meth:`dome.protocol.Codec.resend_safe`), and notices a firmware reset by
 its ready banner. Leaving the ``with`` block always switches every LED off.
 
 Examples
@@ -339,7 +340,9 @@ class Dome:
         wait = self._timeout + extra_wait + codec.reply_wait(request)
         if not data:  # the dialect has nothing to send for it (an LED that goes off by itself)
             return Reply(request.rid, True)
+        tries = 0
         for _ in range(self._retries + 1):
+            tries += 1
             if (idle := self._quiet_until - time.monotonic()) > 0:
                 time.sleep(idle)  # the firmware is in a delay: what it gets now is lost or glued
             self._hook("sent", data)
@@ -349,14 +352,17 @@ class Dome:
                 return Reply(request.rid, True)
             reply = self._await(request, wait)
             if reply is None:
+                if not codec.resend_safe(request):
+                    break  # a resend would execute it again: the caller learns it may have run
                 continue
             if reply.ok:
                 self._quiet_until = time.monotonic() + codec.busy_after(request)
                 return reply
             raise DomeCommandError(reply.code or 0, reply.text, command=str(request))
         self._hook("timeout", str(request))
+        once = "" if codec.resend_safe(request) else f" (not resent: the {codec.name} dialect would run it again)"
         raise DomeTimeoutError(f"no reply to {request} from the dome on {self.port} after "
-                               f"{self._retries + 1} tries of {self._timeout:g} s")
+                               f"{tries} {'try' if tries == 1 else 'tries'} of {self._timeout:g} s{once}")
 
     def _await(self, request: Request, timeout: float) -> Reply | None:
         """Return the reply to ``request``, or None when it is time to resend."""

@@ -157,6 +157,16 @@ class Codec(abc.ABC):
         """Return False for a command the dome never answers (the driver then only writes it)."""
         return True
 
+    def resend_safe(self, request: Request) -> bool:
+        """Return whether resending ``request`` after a lost reply is harmless.
+
+        A dialect with request ids answers a repeated id from its cache without executing it
+        again. Without ids every line is executed: switching an LED on or off twice is harmless,
+        but a second SHUTTER fires the camera again (and a second RUN queues a whole run), so
+        the driver sends those once and lets the caller find out from the camera's files.
+        """
+        return self.uses_request_ids or request.verb not in ("SHUTTER", "RUN")
+
     def answers(self, request: Request, message: Reply) -> bool:
         """Return whether ``message`` is the reply that completes ``request``."""
         return not self.uses_request_ids or message.rid == request.rid

@@ -6,7 +6,9 @@
 carries file names and sizes, never pixels: it opens the disk-backed pixel stack and plane file
 by path (:class:`StackFile`, :class:`PlanesFile`), so the executor's workers must see the
 encoder's temporary folder (one machine, or ``tmp_dir`` on a shared file system). The fit is
-done once, by the caller, and shared with every task (scattered once to a Dask cluster).
+done once, by the caller, and shared with every task (scattered once to a Dask cluster). A
+process pool should start its workers with ``spawn`` or ``forkserver``, as Dask does: forking a
+process that runs threads (libvips', OpenBLAS's) can deadlock the child.
 
 Each band is projected by the same code with one BLAS thread wherever it runs, so the planes,
 and the bundle, are byte-identical to a one-process encode.

@@ -17,6 +17,14 @@ without a shutter cable fires the camera with ``--trigger-command`` (run once pe
     rtiflow capture --port /dev/ttyUSB0 --dialect usbio24 --trigger-command "gphoto2 --trigger-capture" ...
     rtiflow capture --simulate --dialect usbio24 --leds 16 --out captures   # the board's simulator
 
+A controller-driven run (``--controller-run``, rti-v1 only): the dome runs the whole sequence
+itself (``<5,ms>``) and fires the camera on its own timer; rtiflow says "go", matches every
+file to its LED by the light on the spheres and the controller's timing, sets extra frames
+aside and reshoots each missing LED alone (``<3,n>`` + ``<6>``)::
+
+    rtiflow capture --port /dev/ttyACM0 --dialect rti-v1 --controller-run --profile dome.json --hot-folder ~/tether --out captures
+    rtiflow capture --simulate --dialect rti-v1 --controller-run --leds 16 --faults missed-shot,double-shot,jitter,reorder --out captures
+
 The session folder is printed on stdout as soon as it exists; the progress bar and the summary
 go to stderr. Exit code 0 when every LED has a frame (dead LEDs are named), 1 when some are
 still missing (resume), 2 with one line on a bad option, a bad profile, an unreachable port or a
@@ -83,24 +91,34 @@ def parse_size(text: str, *, option: str = "--size") -> tuple[int, int]:
         raise OptionError(option, str(exc).replace("size must", "must")) from None
 
 
-def parse_faults(text: str | None, *, option: str = "--faults") -> list[str]:
+def parse_faults(text: str | None, *, option: str = "--faults",
+                 controller_run: bool = False) -> list[str]:
     """Return the fault kinds of a comma-separated list (``all`` for every kind).
+
+    ``controller_run`` also allows the simulated faults of a controller-driven run
+    (:data:`dome.dialects.rtiv1.RUN_FAULTS`).
 
     Examples
     --------
     >>> parse_faults("unplug, garbage"), parse_faults("")
     (['unplug', 'garbage'], [])
+    >>> parse_faults("reorder,missed-shot", controller_run=True)
+    ['reorder', 'missed-shot']
     """
+    from dome.dialects.rtiv1 import RUN_FAULTS
     from dome.kinds import ALL_FAULTS
 
+    kinds = ALL_FAULTS + (RUN_FAULTS if controller_run else ())
     if not text:
         return []
     if text == "all":
-        return list(ALL_FAULTS)
+        return list(kinds)
     faults = [f.strip() for f in text.split(",") if f.strip()]
-    unknown = [f for f in faults if f not in ALL_FAULTS]
+    unknown = [f for f in faults if f not in kinds]
     if unknown:
-        raise OptionError(option, f"unknown kind {', '.join(unknown)}; choose from {', '.join(ALL_FAULTS)} or 'all'")
+        extra = "" if controller_run else f" ({', '.join(RUN_FAULTS)} need --controller-run)"
+        raise OptionError(option, f"unknown kind {', '.join(unknown)}; choose from "
+                                  f"{', '.join(kinds)} or 'all'{extra}")
     return faults
 
 
@@ -128,6 +146,7 @@ def read_profile_leds(path: Path) -> tuple[list[int], dict]:
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``capture`` parser."""
     from dome.dialects import dialect_names
+    from dome.dialects.rtiv1 import RUN_FAULTS
     from dome.kinds import ALL_FAULTS
 
     parser = subparsers.add_parser(
@@ -138,6 +157,14 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--port", metavar="DEVICE_OR_URL", help="dome serial port or pyserial URL")
     parser.add_argument("--dialect", choices=dialect_names(), default="rtidome",
                         help="the dome's protocol (docs/dome-protocol.md)")
+    parser.add_argument("--controller-run", action="store_true",
+                        help="let the dome run the whole sequence itself and fire the camera on "
+                             "its own timer (rti-v1: <5,ms>); frames are matched to LEDs by the "
+                             "light on the spheres and the timing, missing LEDs reshot one by "
+                             "one (docs/dome-protocol.md §10)")
+    parser.add_argument("--run-exposure-ms", type=int, default=100, metavar="MS",
+                        help="with --controller-run: the controller's wait after each shot "
+                             "(the ms of <5,ms>, 0..32767)")
     parser.add_argument("--trigger-command", metavar="CMD",
                         help="program that fires the camera once per shot, for a dome without a "
                              "shutter cable (rtipy, usbio24), e.g. 'gphoto2 --trigger-capture'")
@@ -150,7 +177,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--leds", type=int, help=f"simulated dome: LED count (default: {defaults.LEDS}, or the dialect's most)")
     parser.add_argument("--size", default=defaults.SIZE, metavar="WxH", help="simulated camera: frame size")
     parser.add_argument("--faults", metavar="KIND,...",
-                        help=f"simulated faults: {', '.join(ALL_FAULTS)} or 'all'")
+                        help=f"simulated faults: {', '.join(ALL_FAULTS)} or 'all'; with "
+                             f"--controller-run also {', '.join(RUN_FAULTS)}")
     parser.add_argument("--seed", type=int, default=0,
                         help="simulated faults and noise: the same seed, the same faults "
                              "(default 0)")
@@ -224,7 +252,8 @@ def check_options(args: argparse.Namespace) -> None:
     if args.leds is not None and not 1 <= args.leds <= MAX_LEDS:
         raise OptionError("--leds", f"must be in 1..{MAX_LEDS}, got {args.leds}")
     parse_size(args.size)
-    parse_faults(args.faults)
+    parse_faults(args.faults, controller_run=args.controller_run)
+    _check_controller_run(args)
     if not 0 <= args.seed <= MAX_SEED:
         raise OptionError("--seed", f"must be in 0..{MAX_SEED}, got {args.seed}")
     if args.simulate and args.leds is not None:
@@ -247,6 +276,27 @@ def check_options(args: argparse.Namespace) -> None:
     check_port(args.port)
 
 
+def _check_controller_run(args: argparse.Namespace) -> None:
+    """``--controller-run`` needs a dialect whose controller runs the sequence (rti-v1)."""
+    if not args.controller_run:
+        if args.run_exposure_ms != 100:
+            raise OptionError("--run-exposure-ms", "only means something with --controller-run")
+        return
+    if args.dialect != "rti-v1":
+        raise OptionError("--controller-run", f"needs --dialect rti-v1 (the only dialect whose "
+                                              f"controller runs the sequence itself, <5,ms>), "
+                                              f"got {args.dialect}")
+    if args.resume is not None:
+        raise OptionError("--controller-run", "cannot resume: --resume shoots the missing LEDs "
+                                              "one by one; leave out --controller-run")
+    if args.trigger_command is not None:
+        raise OptionError("--trigger-command", "the controller fires the camera itself in a "
+                                               "--controller-run")
+    if not 0 <= args.run_exposure_ms <= 32767:
+        raise OptionError("--run-exposure-ms", f"must be in 0..32767 (an Arduino int), got "
+                                               f"{args.run_exposure_ms}")
+
+
 def trigger_argv(args: argparse.Namespace) -> list[str] | None:
     """Return ``--trigger-command`` split into a program and its arguments (None if not given)."""
     if args.trigger_command is None:
@@ -266,6 +316,13 @@ def run(args: argparse.Namespace) -> int:
     from flows.progress import progress_bar
 
     check_options(args)
+    if args.controller_run:
+        from dome.autorun import verdict
+
+        result = _run_controller(args)
+        print(result.summary(), file=sys.stderr)
+        print(verdict(result), file=sys.stderr)
+        return 0 if result.state == "complete" else 1
     if args.simulate:
         result = _run_simulated(args)
     elif args.resume:
@@ -370,3 +427,69 @@ def _run_dome(args) -> object:
     _announce(folder)
     with progress_bar(f"capture {folder.name}") as report:
         return capture(folder, progress=report)
+
+
+def _profile_directions(path: Path) -> dict[int, list[float]]:
+    """Return LED index → position in mm (or direction) from a dome profile.
+
+    The frames of a controller run are matched against these: positions when the profile has
+    every LED's (each sphere then sees the LEDs from its own place), directions otherwise.
+    """
+    import numpy as np
+
+    from calib.profile import read_profile
+
+    profile = read_profile(path)
+    vectors = profile.directions
+    if profile.positions_mm is not None and np.all(np.isfinite(profile.positions_mm)):
+        vectors = profile.positions_mm
+    return {int(i): [float(v) for v in d] for i, d in zip(profile.leds, vectors)}
+
+
+def _run_controller(args) -> object:
+    """``--controller-run``: the dome's own run, on the simulator or on the dome."""
+    from flows.progress import progress_bar
+
+    if args.out is None:
+        raise OptionError("--out", "CAPTURES is required for a new session")
+    if args.simulate:
+        from dome.autorun_sim import simulate_controller_run
+
+        with progress_bar("controller run (simulated)") as report:
+            return simulate_controller_run(
+                args.out, leds=_default_leds(args) if args.leds is None else args.leds,
+                size=parse_size(args.size), faults=parse_faults(args.faults, controller_run=True),
+                seed=args.seed, exposure_ms=args.run_exposure_ms, session_id=args.session_id,
+                progress=report, on_session=_announce)
+    from dome.autorun import ControllerRun
+    from dome.capture import start_session
+    from dome.dialects.rtiv1 import N_LEDS, run_period_s
+    from dome.driver import Dome
+    from dome.hotfolder import HotFolder
+    from dome.session import load_session, update_session
+
+    missing = [flag for flag, value in (("--port", args.port), ("--profile", args.profile),
+                                        ("--hot-folder", args.hot_folder)) if not value]
+    if missing:
+        raise OptionError(missing[0], f"missing: a controller run needs {', '.join(missing)} "
+                                      f"(or --simulate)")
+    leds, profile = read_profile_leds(args.profile)
+    directions = _profile_directions(args.profile)
+    settings = _capture_settings(args)
+    with _port_errors(args.port), Dome.open(args.port, codec=args.dialect) as dome:
+        if max(leds) > dome.n_leds:
+            raise ProfileError(f"dome profile {args.profile} uses LED {max(leds)} but the dome on "
+                               f"{args.port} has {dome.n_leds} LEDs")
+        folder = start_session(args.out, leds=leds, port=args.port, hot_folder=args.hot_folder,
+                               settings=settings, profile=profile, object_name=args.object,
+                               operator=args.operator, session_id=args.session_id,
+                               dialect=args.dialect)
+        update_session(folder, settings={**load_session(folder)["settings"],
+                                         "controller_run": {"exposure_ms": args.run_exposure_ms}})
+        _announce(folder)
+        run = ControllerRun(dome, HotFolder(args.hot_folder, settle_s=0.3), folder,
+                            directions=directions, exposure_ms=args.run_exposure_ms,
+                            period_s=run_period_s(args.run_exposure_ms), settings=settings,
+                            run_slots=N_LEDS)
+        with progress_bar(f"controller run {folder.name}") as report:
+            return run.run(progress=report)

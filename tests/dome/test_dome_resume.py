@@ -96,10 +96,14 @@ def test_crash_between_rename_and_journal_adopts_the_frame(tmp_path):
 
 def test_resuming_a_complete_session_shoots_nothing_and_keeps_every_byte(tmp_path):
     result = simulate_capture(tmp_path, leds=4, size=(64, 48), config=CONFIG, settings=SETTINGS)
-    raw = {p.name: p.read_bytes() for p in (result.session_dir / "raw").iterdir()}
+    raw = _files(result.session_dir / "raw")  # raw/rejected/ too, when a loaded run set a frame aside
     again = simulate_capture(session_dir=result.session_dir)
     assert again.state == "complete" and again.counts["shots"] == 0
-    assert {p.name: p.read_bytes() for p in (result.session_dir / "raw").iterdir()} == raw
+    assert _files(result.session_dir / "raw") == raw
+
+
+def _files(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_a_kept_frame_is_never_overwritten(tmp_path):

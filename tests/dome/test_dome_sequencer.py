@@ -8,6 +8,7 @@ benchmarks/bench_dome_faults.py.
 """
 
 import collections
+import dataclasses
 import json
 
 import pytest
@@ -88,10 +89,12 @@ def test_all_faults_mixed(tmp_path, seed):
 
 
 def test_a_session_without_faults_shoots_each_led_once(tmp_path):
-    # no fault: every file comes, however loaded the machine; the frame timeout is only a bound
-    patient = CONFIG.capture_settings(frame_timeout_s=60.0, drain_s=1.0, expected_size=(160, 120))
-    result = simulate_capture(tmp_path, leds=LEDS, size=(160, 120), seed=0, config=CONFIG,
-                              settings=patient)
+    # no fault: every file and every reply comes, however loaded the machine; the frame and reply
+    # timeouts and the watchdog are only bounds (a starved simulator thread must not look like a fault)
+    patient = CONFIG.capture_settings(frame_timeout_s=60.0, drain_s=1.0, expected_size=(160, 120),
+                                      watchdog_ms=30000)
+    result = simulate_capture(tmp_path, leds=LEDS, size=(160, 120), seed=0,
+                              config=dataclasses.replace(CONFIG, reply_timeout_s=10.0), settings=patient)
     counts = check_session(result)
     assert counts["shots"] == LEDS and counts["reshoots"] == counts["recoveries"] == 0
     events = read_journal(result.session_dir)

@@ -8,6 +8,7 @@ what the whole-image path gives: the same pixels, and where the coder is the sam
 from __future__ import annotations
 
 import filecmp
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -81,9 +82,10 @@ def test_large_paths_give_the_planes_of_the_whole_image_path(stack, tmp_path, mo
 def test_tasks_on_other_processes_give_the_same_bytes(stack, tmp_path, monkeypatch):
     """The decode and the projection as tasks (what a Dask cluster runs): a byte-identical bundle."""
     paths, lights = stack
-    monkeypatch.setattr(formats.bands, "WHOLE_DECODE_BYTES", 0)  # the band path too (inherited by fork)
+    monkeypatch.setattr(formats.bands, "WHOLE_DECODE_BYTES", 0)  # the band path (the tasks are told)
     one = encode_folder_to(tmp_path / "one", paths, lights, method="rbf", planes=9, band_bytes=64 << 10)
-    with ProcessPoolExecutor(2) as pool:
+    # spawn, as Dask's workers: forking a process that runs threads (libvips', OpenBLAS's) can deadlock
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         two = encode_folder_to(tmp_path / "two", paths, lights, method="rbf", planes=9, band_bytes=64 << 10,
                                executor=pool)
     assert _files(one) == _files(two)
