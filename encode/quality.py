@@ -16,6 +16,7 @@ Examples
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Iterable, Sequence
 
 import cv2
@@ -104,16 +105,11 @@ def _window_kernel() -> np.ndarray:
 _KERNEL = _window_kernel()
 
 
-def _blur(x: np.ndarray) -> np.ndarray:
+def _blur(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     """The SSIM window over each channel of a float32 image (OpenCV filters every channel
-    alike), in float32: the separable Gaussian ``cv2.GaussianBlur`` makes for (11, 11) and
-    σ 1.5, without making its kernel again on every call."""
-    return cv2.sepFilter2D(x, cv2.CV_32F, _KERNEL, _KERNEL, borderType=cv2.BORDER_REFLECT)
-
-
-def _centred(x: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """``x − shift`` as a new float32 array (the blurs' input, and their scratch)."""
-    return np.subtract(x, shift, dtype=np.float32)
+    alike), into ``out`` (float32, ``x``'s shape): the separable Gaussian ``cv2.GaussianBlur``
+    makes for (11, 11) and σ 1.5, without making its kernel again on every call."""
+    return cv2.sepFilter2D(x, cv2.CV_32F, _KERNEL, _KERNEL, dst=out, borderType=cv2.BORDER_REFLECT)
 
 
 def _channel_means(x: np.ndarray) -> np.ndarray:
@@ -130,7 +126,34 @@ def _channel_means(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(means, x.shape[1:]))
 
 
-def _ssim_map(a: np.ndarray, b: np.ndarray, peak: float, crop: int = 0) -> np.ndarray:
+class _StripArrays:
+    """The float32 arrays the SSIM of a strip works in, made once for the largest strip and
+    reused strip after strip (a strip's row count may be smaller: leading rows of each).
+
+    Fresh arrays for every strip cost more than the arithmetic: glibc gives such megabyte
+    blocks back to the system when they are freed, and each new one page-faults again (the
+    SSIM took three times as long in a process that had freed nothing larger).
+
+    Examples
+    --------
+    >>> arrays = _StripArrays((20, 8, 3))
+    >>> [x.shape for x in arrays.take(16)][:2]
+    [(16, 8, 3), (16, 8, 3)]
+    """
+
+    COUNT = 8
+
+    def __init__(self, shape: tuple[int, ...]):
+        self.shape = tuple(shape)
+        self.arrays = [np.empty(self.shape, np.float32) for _ in range(self.COUNT)]
+
+    def take(self, rows: int) -> list[np.ndarray]:
+        """The arrays' first ``rows`` rows (contiguous views)."""
+        return [x[:rows] for x in self.arrays]
+
+
+def _ssim_map(a: np.ndarray, b: np.ndarray, peak: float, crop: int = 0,
+              arrays: _StripArrays | None = None) -> np.ndarray:
     """The float32 SSIM map of two (rows, cols, C) images, less ``crop`` rows at top and bottom.
 
     Wang et al.'s formula with the two variances blurred as one sum, ``σa² + σb² =
@@ -142,40 +165,51 @@ def _ssim_map(a: np.ndarray, b: np.ndarray, peak: float, crop: int = 0) -> np.nd
     image is exact); the means get the shift back for the luminance term. Against the float64
     formula the mean SSIM of a photograph moves by about 1e-7 (1e-6 at most, for dark or
     bright ones; ``tests/encode/test_encode_quality_ssim.py``).
+
+    Every step writes into ``arrays`` (:class:`_StripArrays` of at least ``a``'s shape; made
+    here when not given); the map returned is a view of one of them.
     """
-    c1 = np.float32((SSIM_K1 * peak) ** 2)
-    c2 = np.float32((SSIM_K2 * peak) ** 2)
-    inner = slice(crop, -crop) if crop else slice(None)  # whole rows: contiguous, fast
+    c1 = (SSIM_K1 * peak) ** 2
+    c2 = (SSIM_K2 * peak) ** 2
+    rows = a.shape[0]
+    if arrays is None:
+        arrays = _StripArrays(a.shape)
+    ca, cb, products, mu_a, mu_b, var_sum, cov, scratch = arrays.take(rows)
     shift_a, shift_b = _channel_means(a), _channel_means(b)
-    a = _centred(a, shift_a)
-    b = _centred(b, shift_b)
-    mu_a, mu_b = _blur(a)[inner], _blur(b)[inner]  # the centred means
-    products = np.multiply(a, b)
-    a *= a
-    b *= b
-    a += b
-    var_sum = _blur(a)[inner]
-    cov = _blur(products)[inner]
-    cov -= mu_a * mu_b
-    squares = mu_a * mu_a
-    squares += mu_b * mu_b
-    var_sum -= squares  # σa² + σb²: symmetric in a and b, and 2·cov exactly when a is b
+    np.subtract(a, shift_a, out=ca, dtype=np.float32)
+    np.subtract(b, shift_b, out=cb, dtype=np.float32)
+    _blur(ca, mu_a)
+    _blur(cb, mu_b)  # the centred means
+    np.multiply(ca, cb, out=products)
+    ca *= ca
+    cb *= cb
+    ca += cb  # a² + b²
+    _blur(ca, var_sum)
+    _blur(products, cov)
+    inner = slice(crop, rows - crop)  # whole rows: contiguous views
+    mu_a, mu_b, var_sum, cov = mu_a[inner], mu_b[inner], var_sum[inner], cov[inner]
+    scratch, numerator = scratch[inner], products[inner]
+    # OpenCV's fused passes (2·x·y, α·x + β·y + γ) where numpy would make two or three; the
+    # sums of squares stay two products and a sum (a fused x² + y² is not symmetric in x, y)
+    cv2.multiply(mu_a, mu_b, dst=scratch)
+    cv2.addWeighted(cov, 2.0, scratch, -2.0, c2, dst=cov)  # 2·cov + C2
+    np.multiply(mu_a, mu_a, out=scratch)
+    np.multiply(mu_b, mu_b, out=numerator)
+    scratch += numerator  # μa² + μb², centred
+    # σa² + σb² + C2: symmetric in a and b, and 2·cov + C2 exactly when a is b
+    cv2.addWeighted(var_sum, 1.0, scratch, -1.0, c2, dst=var_sum)
     mu_a += shift_a
     mu_b += shift_b  # the means
-    mu_ab = mu_a * mu_b
+    cv2.multiply(mu_a, mu_b, dst=numerator, scale=2.0)
     mu_a *= mu_a
     mu_b *= mu_b
     mu_a += mu_b  # μa² + μb²
-    mu_ab *= 2
-    mu_ab += c1
-    cov *= 2
-    cov += c2
-    mu_ab *= cov  # the numerator
-    mu_a += c1
-    var_sum += c2
+    numerator += np.float32(c1)
+    mu_a += np.float32(c1)
+    numerator *= cov
     mu_a *= var_sum  # the denominator
-    mu_ab /= mu_a
-    return mu_ab
+    cv2.divide(numerator, mu_a, dst=numerator)
+    return numerator
 
 
 def _ssim_channels(a: np.ndarray, b: np.ndarray, peak: float) -> np.ndarray:
@@ -196,11 +230,12 @@ def _ssim_channels(a: np.ndarray, b: np.ndarray, peak: float) -> np.ndarray:
     if height <= 2 * pad or width <= 2 * pad:
         return _ssim_map(a, b, peak).mean(axis=(0, 1), dtype=np.float64)
     rows = max(16, SSIM_STRIP_VALUES // (a[0].size))
+    arrays = _StripArrays((min(height, rows + 2 * pad), *a.shape[1:]))
     total = np.zeros(a.shape[2:])
     for top in range(pad, height - pad, rows):
         bottom = min(height - pad, top + rows)
         block = slice(top - pad, bottom + pad)
-        strip = _ssim_map(a[block], b[block], peak, crop=pad)
+        strip = _ssim_map(a[block], b[block], peak, crop=pad, arrays=arrays)
         total += _channel_sums(strip[:, pad:-pad])
     return total / ((height - 2 * pad) * (width - 2 * pad))
 
@@ -427,6 +462,7 @@ def evaluate_bundle(
     source, any_order = _image_source(images, count)
     info = bundle.info
     rows: list[dict | None] = [None] * count
+    buffers = threading.local()  # one render buffer per worker thread, reused light after light
 
     def measure(i: int) -> None:
         image = np.asarray(source(i), dtype=np.float32)
@@ -435,7 +471,9 @@ def evaluate_bundle(
             raise InputError(
                 f"{label}: has shape {image.shape}, the bundle is {info.width}x{info.height} RGB"
             )
-        shown = _shown(render(bundle, ell[i], rbf_kernel=rbf_kernel))
+        if getattr(buffers, "render", None) is None:
+            buffers.render = np.empty((info.height, info.width, 3), np.float32)
+        shown = _shown(render(bundle, ell[i], rbf_kernel=rbf_kernel, out=buffers.render))
         # float32 both: the measures work on them in place, float64 only in their sums
         rows[i] = {
             "index": i,

@@ -177,6 +177,7 @@ def render(
     dtype=np.float32,
     region=None,
     progress=None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Render ``bundle`` under ``light``.
 
@@ -194,11 +195,14 @@ def render(
         Render only these rows and columns.
     progress : callable(done, total), optional
         Called after each row tile.
+    out : ndarray, optional
+        A C-contiguous array of the result's shape and ``dtype`` to render into (one buffer
+        for many renders: a fresh image-sized array per render costs its page faults again).
 
     Returns
     -------
     ndarray of shape (H, W, 3)
-        RGB in 0..255 display units, neither clamped nor rounded.
+        RGB in 0..255 display units, neither clamped nor rounded (``out`` when given).
 
     Examples
     --------
@@ -224,19 +228,26 @@ def render(
     shift = (offset - (255.0 * bias * scale) @ matrix).astype(dtype)
     rows, cols = _region(info, region)
     height, width = rows.stop - rows.start, cols.stop - cols.start
-    out = np.empty((height, width, 3), dtype=dtype)
+    if out is None:
+        out = np.empty((height, width, 3), dtype=dtype)
+    elif out.shape != (height, width, 3) or out.dtype != np.dtype(dtype) or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous {np.dtype(dtype)} array of shape "
+                         f"{(height, width, 3)}, got {out.dtype} {out.shape}")
+    # the offset as a whole row: numpy adds a (W, 3) row in one contiguous loop, but a (3,)
+    # vector in a loop of 3 per pixel, which took as long as the matrix product itself
+    shift = np.ascontiguousarray(np.broadcast_to(shift, (width, 3)))
     step = max(1, TILE_VALUES // max(1, width * nplanes))
     total = (height + step - 1) // step
     for index, top in enumerate(range(0, height, step)):
         bottom = min(height, top + step)
         q = bundle.planes[rows.start + top : rows.start + bottom, cols, :nplanes].astype(dtype)
-        tile = q @ folded
+        tile = out[top:bottom]
+        np.matmul(q.reshape(-1, nplanes), folded, out=tile.reshape(-1, 3))  # one product per tile
         tile += shift
         if info.colorspace == "mycc":
-            tile = ycc_to_rgb(tile).astype(dtype, copy=False)
+            tile[:] = ycc_to_rgb(tile)
         elif info.colorspace == "lrgb":
             tile *= q[..., :3] * dtype(1 / 255)
-        out[top:bottom] = tile
         if progress is not None:
             progress(index + 1, total)
     return out
