@@ -45,7 +45,7 @@ import numpy as np
 
 from dome import scene as _scene
 from dome.dng import encode_dng, mosaic_rggb
-from dome.kinds import CAMERA_FAULTS
+from dome.kinds import CAMERA_FAULTS, MAX_SIMULATED_PIXELS, MAX_SIMULATED_SIDE, check_simulated_size
 from dome.schedule import FaultSchedule
 from formats.durable import write_json
 
@@ -56,46 +56,6 @@ log = logging.getLogger(__name__)
 
 DEFAULT_CAMERA_RATES = {"missed-shot": 0.08, "duplicate": 0.08, "late-file": 0.06,
                         "truncated": 0.06}
-#: The largest simulated frame, in pixels (2048 x 2048). The camera renders its scene in floating
-#: point, some 350 bytes of memory a pixel: a 4-megapixel frame needs about 1.5 GB, a bigger one
-#: is a memory bomb rather than a test.
-MAX_SIMULATED_PIXELS = 2048 * 2048
-#: The longest side of a simulated frame.
-MAX_SIMULATED_SIDE = 8192
-
-
-def check_simulated_size(size) -> tuple[int, int]:
-    """Return ``(width, height)`` if the simulated camera can shoot frames that size.
-
-    Both even, at least 32 (LibRaw reads nothing smaller than 22 pixels), at most
-    :data:`MAX_SIMULATED_SIDE` a side and :data:`MAX_SIMULATED_PIXELS` in all.
-
-    Raises
-    ------
-    ValueError
-        Saying which rule the size breaks.
-
-    Examples
-    --------
-    >>> check_simulated_size((160, 120))
-    (160, 120)
-    >>> check_simulated_size((100000, 100000))
-    Traceback (most recent call last):
-    ...
-    ValueError: size must be at most 8192 a side and 4194304 pixels (2048x2048) in all, got 100000x100000
-    """
-    try:
-        width, height = size
-    except (TypeError, ValueError):
-        raise ValueError(f"size must be (width, height), got {size!r}") from None
-    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (width, height)):
-        raise ValueError(f"size must be two integers, got {size!r}")
-    if width < 32 or height < 32 or width % 2 or height % 2:
-        raise ValueError(f"size must be even and at least 32x32, got {width}x{height}")
-    if max(width, height) > MAX_SIMULATED_SIDE or width * height > MAX_SIMULATED_PIXELS:
-        raise ValueError(f"size must be at most {MAX_SIMULATED_SIDE} a side and "
-                         f"{MAX_SIMULATED_PIXELS} pixels (2048x2048) in all, got {width}x{height}")
-    return width, height
 
 
 def simulated_leds(count: int, *, radius_mm: float = 250.0,

@@ -60,7 +60,7 @@ def parse_size(text: str) -> tuple[int, int]:
     >>> parse_size("1024x768")
     (1024, 768)
     """
-    from dome.camera import check_simulated_size
+    from dome.kinds import check_simulated_size
 
     try:
         width, height = (int(v) for v in str(text).lower().split("x"))
@@ -114,7 +114,7 @@ class CaptureSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> CaptureSpec:
-        from dome.capture import ALL_FAULTS
+        from dome.kinds import ALL_FAULTS
 
         unknown = sorted(set(self.faults) - set(ALL_FAULTS))
         if unknown:
@@ -123,7 +123,7 @@ class CaptureSpec(BaseModel):
             missing = [n for n in ("port", "hot_folder", "profile") if not getattr(self, n)]
             if missing:
                 raise ValueError(f"a capture on a real dome needs {', '.join(missing)}")
-        from dome.camera import check_simulated_size
+        from dome.kinds import check_simulated_size
 
         check_simulated_size(tuple(self.size))
         return self

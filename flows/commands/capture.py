@@ -32,7 +32,7 @@ device that does not answer the handshake.
 
 Every option is checked before anything is opened or made: ``--session-id`` is one plain folder
 name (:func:`dome.session.check_session_id`), ``--leds`` 1..9999, ``--size`` even, at least
-32x32 and at most 2048x2048 pixels in all (:data:`dome.camera.MAX_SIMULATED_PIXELS`: the
+32x32 and at most 2048x2048 pixels in all (:data:`dome.kinds.MAX_SIMULATED_PIXELS`: the
 simulated camera renders in floating point), ``--seed`` 0..2**31-1, ``--level``, ``--pulse-ms``
 and ``--frame-timeout`` finite and in range, ``--out`` a folder (or a path to make one),
 ``--hot-folder`` an existing folder, ``--port`` a device or a pyserial URL (not a regular
@@ -79,7 +79,7 @@ def parse_size(text: str, *, option: str = "--size") -> tuple[int, int]:
     >>> parse_size("160x120")
     (160, 120)
     """
-    from dome.camera import check_simulated_size
+    from dome.kinds import check_simulated_size
 
     try:
         width, height = (int(v) for v in text.lower().split("x"))

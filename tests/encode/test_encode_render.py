@@ -128,6 +128,31 @@ def test_tiles_and_regions_give_the_same_pixels(monkeypatch):
     np.testing.assert_allclose(part, full[5:17, 10:50], atol=1e-4)
 
 
+def test_a_render_into_a_given_buffer_is_the_same_render(case):
+    """``out=`` (one buffer for many renders, as evaluate does) changes nothing but the memory."""
+    bundle = case.bundle
+    info = bundle.info
+    buffer = np.full((info.height, info.width, 3), np.nan, np.float32)
+    for light in LIGHTS:
+        result = render(bundle, light, out=buffer)
+        assert result is buffer
+        np.testing.assert_array_equal(buffer, render(bundle, light))
+    part = np.empty((12, 40, 3), np.float32)
+    region = (slice(5, 17), slice(10, 50))
+    np.testing.assert_array_equal(render(bundle, LIGHTS[1], region=region, out=part),
+                                  render(bundle, LIGHTS[1], region=region))
+
+
+@pytest.mark.parametrize("make", [lambda shape: np.empty(shape, np.float64),
+                                  lambda shape: np.empty((shape[0] + 1, *shape[1:]), np.float32),
+                                  lambda shape: np.empty((shape[1], shape[0], 3), np.float32).transpose(1, 0, 2)],
+                         ids=["float64", "one row more", "not contiguous"])
+def test_a_buffer_of_the_wrong_kind_is_refused(make):
+    bundle = builders.build("ptm", "rgb", 9).bundle
+    with pytest.raises(ValueError, match="out must be a C-contiguous float32 array"):
+        render(bundle, LIGHTS[0], out=make((bundle.info.height, bundle.info.width, 3)))
+
+
 def test_light_is_normalised():
     case = builders.build("ptm", "rgb", 18)
     np.testing.assert_allclose(render(case.bundle, [1.0, 0.6, 1.6]), render(case.bundle, [0.5, 0.3, 0.8]), atol=1e-4)

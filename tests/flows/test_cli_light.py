@@ -47,6 +47,25 @@ def test_help_version_and_argument_errors_import_no_library(argv):
     assert heavy == [], f"rtiflow {' '.join(argv)} imported {heavy}"
 
 
+@pytest.mark.parametrize("argv", [["demo"], ["demo", "--size", "10x10"]], ids=" ".join)
+def test_the_demo_checks_its_options_without_the_image_libraries(argv):
+    """What ``rtiflow demo`` does before Prefect's server starts (its option checks: pydantic,
+    numpy) loads neither OpenCV, SciPy, rawpy nor Prefect: every second there delays the
+    server's start."""
+    code = f"""
+        from flows.cli import build_parser
+        from flows.commands import demo
+        from flows.errors import OptionError
+        try:
+            demo._inputs(build_parser().parse_args({argv!r}))
+        except OptionError as exc:
+            print(exc, file=sys.stderr)
+    """
+    heavy, stderr = imported_after(code)
+    assert [name for name in heavy if name != "numpy"] == []
+    assert ("--size" in stderr) == ("10x10" in argv)
+
+
 @pytest.mark.parametrize("name", COMMAND_MODULES)
 def test_each_command_module_is_light_at_import(name):
     """Names the command module that makes ``--help`` heavy."""
