@@ -17,7 +17,7 @@ is a wrong file). Arrays given in memory may mix grey and colour: each is reduce
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -159,6 +159,11 @@ def check_frame(raw: np.ndarray, name: str, shape: tuple[int, int] | None = None
     return raw.shape[:2]
 
 
+#: Decoded frames a :class:`FrameReader` keeps for the calibration's second pass: a
+#: 1024×768 demo stack of 48 16-bit frames (226 MB) fits, a stack of 24 MP frames does not.
+KEEP_FRAMES_BYTES = 256 << 20
+
+
 @dataclass
 class FrameReader:
     """Reads the frames of a sequence one at a time, checks them, and counts what is done.
@@ -168,6 +173,10 @@ class FrameReader:
     is ``(H, W)`` of the first frame read (None before), which every later one must have. A
     loader with a ``check_headers()`` method (:class:`calib.io.ImageStack`) has it called
     before the first read.
+
+    Frames read from a loader are kept while they fit in ``keep_bytes`` (default
+    :data:`KEEP_FRAMES_BYTES`), so that a small stack is decoded once although the calibration
+    reads it twice (finding the spheres, then cutting the crops); a large one is read again.
 
     Examples
     --------
@@ -186,6 +195,8 @@ class FrameReader:
     shape: tuple[int, int] | None = None
     done: int = 0
     headers_checked: bool = False
+    keep_bytes: int = KEEP_FRAMES_BYTES
+    kept: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
     def count(self) -> int:
@@ -206,8 +217,12 @@ class FrameReader:
             check = getattr(self.frames, "check_headers", None)
             if callable(check):
                 check()
+        if i in self.kept:
+            return self.kept[i]
         raw = np.asarray(self.frames[i])
         self.shape = check_frame(raw, self.names[i], self.shape)
+        if raw.nbytes + sum(frame.nbytes for frame in self.kept.values()) <= self.keep_bytes:
+            self.kept[i] = raw
         return raw
 
     def report(self) -> None:

@@ -61,7 +61,10 @@ def _spots(frame, median, size):
     labels, areas, centroids = _cv.connected_components((score > 0.5 * peak) & bright)
     if len(areas) == 0:
         return np.zeros((0, 2)), np.zeros(0)
-    peaks = ndimage.maximum(score, labels, np.arange(1, len(areas) + 1))
+    # each spot's peak, from its own pixels only (ndimage.maximum sorts the whole frame's labels)
+    inside = labels > 0
+    peaks = np.full(len(areas), -np.inf)
+    np.maximum.at(peaks, labels[inside] - 1, score[inside])
     order = np.argsort(peaks)[::-1][:8]
     return centroids[order], np.asarray(peaks)[order]
 

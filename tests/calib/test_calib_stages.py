@@ -365,6 +365,16 @@ def assert_same(a, b):
         assert a == b
 
 
+def test_the_reader_keeps_frames_up_to_its_budget_and_reads_the_rest_again():
+    frames = [np.full((8, 10), i, np.uint16) for i in range(5)]
+    lazy = Lazy(frames)
+    r = FrameReader(lazy, tuple("abcde"), total=10, keep_bytes=2 * frames[0].nbytes)
+    for _ in range(2):
+        assert [int(r.read(i)[0, 0]) for i in range(5)] == [0, 1, 2, 3, 4]
+    assert lazy.reads == [1, 1, 2, 2, 2]
+    assert sorted(r.kept) == [0, 1]
+
+
 @pytest.mark.parametrize("given", [False, True])
 def test_calibrate_is_the_sequence_of_its_stages(synthetic, given):
     scene, _, frames = synthetic()
@@ -373,7 +383,7 @@ def test_calibrate_is_the_sequence_of_its_stages(synthetic, given):
     spheres = [(*s.center, s.radius) for s in scene.spheres] if given else None
     cal = calibrate(lazy, spheres=spheres, white_patch=patch, progress=lambda d, t: seen.append((d, t)))
     n, passes = len(frames), 1 if given else 2
-    assert lazy.reads == [passes] * n
+    assert lazy.reads == [1] * n  # a small stack is decoded once, kept for the second pass
     assert seen == [(k, passes * n) for k in range(1, passes * n + 1)]
 
     names, guesses = check_arguments(n, spheres=spheres)
