@@ -2,7 +2,9 @@
 
 :func:`calibrate` takes any sequence of frames (arrays, or a lazy loader such as
 :class:`calib.io.ImageStack`), reads each frame at most twice (once, small, to find the spheres
-when none are given; once to crop around the spheres), and never holds more than the crops.
+when none are given; once to crop around the spheres), and holds no more than the crops and the
+frames it keeps for the second pass (up to :data:`calib.frames.KEEP_FRAMES_BYTES`: a small stack
+is decoded once).
 
 It runs six stages, plain functions of plain data: the arguments and frames checked, the
 spheres found or taken as given, and the crops read (:mod:`calib.frames`); then the spheres
