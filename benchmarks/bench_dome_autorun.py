@@ -19,19 +19,15 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
-import re
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_dome_faults import matrix_tables, run_matrix, write_matrix  # noqa: E402  (the same blocks, quiet and loaded)
+from bench_dome_faults import injected_faults, matrix_tables, run_matrix, run_session, write_matrix  # noqa: E402  (the same blocks, quiet and loaded)
 from dome.testing import check_simulated_session  # noqa: E402
 
 FAULTS = ("drop-reply,garbage,reset,missed-shot,duplicate,late-file,double-shot,jitter,reorder")
@@ -43,19 +39,9 @@ def one(out: Path, seed: int, args) -> dict:
                "--controller-run", "--run-exposure-ms", str(args.exposure_ms), "--leds",
                str(args.leds), "--size", args.size, "--faults", args.faults, "--seed", str(seed),
                "--out", str(out)]
-    start = time.monotonic()
-    child = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    seconds = time.monotonic() - start
-    row = {"seed": seed, "rc": child.returncode, "seconds": seconds, "state": "-", "frames": 0,
-           "wrong": 0, "missing": args.leds, "reshoots": 0, "extras": 0, "reordered": 0,
-           "injected": 0, "error": ""}
-    lines = child.stdout.strip().splitlines()
-    if child.returncode != 0:
-        row["error"] = (child.stderr.strip().splitlines() or ["?"])[-1][:160]
-    if not lines or not Path(lines[0], "session.json").exists():
+    row, folder, data, stderr = run_session(command, seed, args.leds, extras=0, reordered=0)
+    if folder is None:
         return row
-    folder = Path(lines[0])
-    data = json.loads((folder / "session.json").read_text())
     counts = (data.get("summary") or {}).get("counts", {})
     checks = check_simulated_session(folder)
     kept = sorted(c.led for c in checks)
@@ -64,7 +50,7 @@ def one(out: Path, seed: int, args) -> dict:
                missing=len([i for i in data["leds"] if i not in kept]),
                reshoots=counts.get("reshoots", 0), extras=counts.get("extras", 0),
                reordered=counts.get("reordered", 0))
-    row["injected"] = sum(int(n) for n in re.findall(r"fault:[a-z-]+=(\d+)", child.stderr))
+    row["injected"] = injected_faults(stderr)
     return row
 
 

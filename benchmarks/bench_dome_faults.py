@@ -37,6 +37,32 @@ FAULTS = "drop-reply,garbage,reset,unplug,missed-shot,duplicate,late-file"
 HOG = "while True: pass"
 
 
+def run_session(command: list[str], seed: int, leds: int, **zeros) -> tuple[dict, Path | None, dict | None, str]:
+    """Run one ``rtiflow capture`` child; return its starting row, session folder, session.json
+    and stderr.
+
+    The row has the seed, exit code, seconds, the error's last line, and the counts that every
+    matrix fills in (nothing captured yet: all ``leds`` missing), plus ``zeros`` (this matrix's
+    own counts, 0). Folder and document are None when the child made no session.
+    """
+    start = time.monotonic()
+    child = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    row = {"seed": seed, "rc": child.returncode, "seconds": time.monotonic() - start, "state": "-",
+           "frames": 0, "wrong": 0, "missing": leds, "reshoots": 0, "injected": 0, "error": "", **zeros}
+    lines = child.stdout.strip().splitlines()
+    if child.returncode != 0:
+        row["error"] = (child.stderr.strip().splitlines() or ["?"])[-1][:160]
+    if not lines or not Path(lines[0], "session.json").exists():
+        return row, None, None, child.stderr
+    folder = Path(lines[0])
+    return row, folder, json.loads((folder / "session.json").read_text()), child.stderr
+
+
+def injected_faults(stderr: str) -> int:
+    """The faults a simulated session says it injected (its ``fault:KIND=N`` lines)."""
+    return sum(int(n) for n in re.findall(r"fault:[a-z-]+=(\d+)", stderr))
+
+
 def one(out: Path, seed: int, args) -> dict:
     """Run one simulated session in a child process; return its row."""
     command = [sys.executable, "-m", "flows", "capture", "--simulate", "--leds", str(args.leds),
@@ -44,19 +70,9 @@ def one(out: Path, seed: int, args) -> dict:
                "--out", str(out)]
     if args.dialect:
         command += ["--dialect", args.dialect]
-    start = time.monotonic()
-    child = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
-    seconds = time.monotonic() - start
-    row = {"seed": seed, "rc": child.returncode, "seconds": seconds, "state": "-", "frames": 0,
-           "dead": 0, "wrong": 0, "missing": args.leds, "reshoots": 0, "recoveries": 0,
-           "injected": 0, "error": ""}
-    lines = child.stdout.strip().splitlines()
-    if child.returncode != 0:
-        row["error"] = (child.stderr.strip().splitlines() or ["?"])[-1][:160]
-    if not lines or not Path(lines[0], "session.json").exists():
+    row, folder, data, stderr = run_session(command, seed, args.leds, dead=0, recoveries=0)
+    if folder is None:
         return row
-    folder = Path(lines[0])
-    data = json.loads((folder / "session.json").read_text())
     summary = data.get("summary") or {}
     counts = summary.get("counts", {})
     checks = check_simulated_session(folder)
@@ -67,7 +83,7 @@ def one(out: Path, seed: int, args) -> dict:
                wrong=sum(c.identified != c.led or c.error_px > 1.5 for c in checks),
                missing=len([i for i in data["leds"] if i not in kept and i not in dead]),
                reshoots=counts.get("reshoots", 0), recoveries=counts.get("recoveries", 0))
-    row["injected"] = sum(int(n) for n in re.findall(r"fault:[a-z-]+=(\d+)", child.stderr))
+    row["injected"] = injected_faults(stderr)
     if sorted(data.get("dead_leds", [])) != dead:  # a live LED called dead is a missing frame
         row["missing"] += len(set(data.get("dead_leds", [])) ^ set(dead))
     return row
